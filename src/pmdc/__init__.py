@@ -1,0 +1,27 @@
+"""pmdc: reinforcement learning under communication delay for local–remote teleoperation.
+
+Importing ``pmdc`` registers its Gymnasium environments:
+
+* ``pmdc/LocalRemotePush-v0``: two FetchPush arms, the paper's system (needs MuJoCo);
+* ``pmdc/LocalRemotePointMass-v0``: its pure-NumPy twin.
+"""
+
+from importlib.metadata import version
+
+import gymnasium as gym
+
+__version__ = version("pmdc")
+
+ENV_IDS = ("pmdc/LocalRemotePush-v0", "pmdc/LocalRemotePointMass-v0")
+
+gym.register(
+    id="pmdc/LocalRemotePush-v0",
+    entry_point="pmdc.envs.local_remote:LocalRemotePushEnv",
+    disable_env_checker=False,
+)
+gym.register(
+    id="pmdc/LocalRemotePointMass-v0",
+    entry_point="pmdc.envs.point_mass:LocalRemotePointMassEnv",
+)
+
+__all__ = ["ENV_IDS", "__version__"]

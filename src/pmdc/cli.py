@@ -1,0 +1,141 @@
+"""The ``pmdc`` command line: ``pmdc eval`` and ``pmdc tune-pd`` (the fixed-gain PD baseline)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+import pmdc
+from pmdc.baseline import TrackingResult, evaluate_fixed_gains, tune_fixed_gains
+
+#: Held-out seeds for the evaluation after tuning start here, away from the tuning seeds.
+HELD_OUT_SEED = 10_000
+
+
+def _float_list(text: str) -> list[float]:
+    try:
+        return [float(item) for item in text.split(",") if item.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def _env_kwargs(args: argparse.Namespace) -> dict[str, object]:
+    return {"control_period_ms": args.control_period_ms}
+
+
+def _describe(result: TrackingResult) -> str:
+    return (
+        f"Kp={result.kp:g} Kd={result.kd:g}: tracking error {result.mean_error:.4f} ± "
+        f"{result.std_error:.4f} m per step over {result.episodes} episodes "
+        f"(operator success {result.operator_success:.0%})"
+    )
+
+
+def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--env",
+        default="pmdc/LocalRemotePush-v0",
+        choices=pmdc.ENV_IDS,
+        help="the local-remote system (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--control-period-ms",
+        type=float,
+        default=40.0,
+        help="control period, a multiple of 2 ms (default: %(default)s)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="first episode seed")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``pmdc`` command."""
+    parser = argparse.ArgumentParser(prog="pmdc", description=pmdc.__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"pmdc {pmdc.__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    evaluate = commands.add_parser(
+        "eval", help="evaluate a fixed-gain PD controller (mean ± std tracking error, m)"
+    )
+    _add_env_arguments(evaluate)
+    evaluate.add_argument("--kp", type=float, required=True, help="proportional gain")
+    evaluate.add_argument("--kd", type=float, required=True, help="derivative gain")
+    evaluate.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
+
+    tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
+    _add_env_arguments(tune)
+    tune.add_argument(
+        "--kp-grid",
+        type=_float_list,
+        default=[float(kp) for kp in np.linspace(5, 40, 8)],
+        help="comma-separated Kp values (default: 5,10,...,40)",
+    )
+    tune.add_argument(
+        "--kd-grid",
+        type=_float_list,
+        default=[0.0, 2.5, 5.0, 7.5, 10.0],
+        help="comma-separated Kd values (default: 0,2.5,5,7.5,10)",
+    )
+    tune.add_argument(
+        "--episodes", type=int, default=5, help="episodes per grid point (default: 5)"
+    )
+    tune.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=20,
+        help=f"held-out episodes (seeds from {HELD_OUT_SEED}) for the best gains (default: 20)",
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``pmdc`` command; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "eval":
+            result = evaluate_fixed_gains(
+                args.env,
+                args.kp,
+                args.kd,
+                episodes=args.episodes,
+                seed=args.seed,
+                env_kwargs=_env_kwargs(args),
+            )
+            print(_describe(result))
+        elif args.command == "tune-pd":
+            if args.eval_episodes < 1:
+                raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
+            results = tune_fixed_gains(
+                args.env,
+                args.kp_grid,
+                args.kd_grid,
+                episodes=args.episodes,
+                seed=args.seed,
+                env_kwargs=_env_kwargs(args),
+            )
+            print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
+            for result in results[:5]:
+                print("  " + _describe(result))
+            best = results[0]
+            held_out = evaluate_fixed_gains(
+                args.env,
+                best.kp,
+                best.kd,
+                episodes=args.eval_episodes,
+                seed=HELD_OUT_SEED + args.seed,
+                env_kwargs=_env_kwargs(args),
+            )
+            print("best fixed gains on held-out seeds, no delay:")
+            print("  " + _describe(held_out))
+    except (ValueError, TypeError, FileNotFoundError) as error:
+        print(f"pmdc {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""``pmdc/LocalRemotePush-v0``: two FetchPush simulations, a local one and a remote one."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+from typing import Any
+
+import numpy as np
+
+from pmdc.envs.base import LocalRemoteEnv
+from pmdc.envs.operators import LocalObservation, ScriptedPushOperator, resolve_operator
+from pmdc.envs.pd import GainBounds
+
+# Slices of FetchPush's 25-D "observation" vector (gymnasium-robotics' fetch_env).
+GRIP_POSITION = slice(0, 3)
+GRIP_VELOCITY_PER_STEP = slice(20, 23)  # metres per control period (velocity times dt)
+
+
+def _fetch_push_class() -> Any:
+    """Import FetchPush lazily, so that ``pmdc`` and the point-mass twin work without MuJoCo."""
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering
+    # gymnasium-robotics prints a notice about unrelated Adroit environments on import.
+    with contextlib.redirect_stderr(io.StringIO()):
+        from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
+    return MujocoFetchPushEnv
+
+
+class LocalRemotePushEnv(LocalRemoteEnv):
+    """``pmdc/LocalRemotePush-v0``: the paper's local–remote FetchPush system (Fig. 1, eq. 4-6).
+
+    Two FetchPush-v4 simulations are reset from the same seed, so their scenes (block, goal, arm)
+    start identical. The operator drives the local arm; the remote arm is moved by a PD controller
+    at the remote site, ``a = Kp e + Kd (e_t - e_{t-1})`` with ``e = x_L - x_R`` (eq. 6), clipped to
+    FetchPush's action range; the agent picks ``(Kp, Kd)`` every step. The remote gripper pushes
+    its own block, wherever it goes.
+
+    ## Action space
+
+    ``Box(-1, 1, (2,), float32)``: the gains, mapped linearly onto ``[0, kp_max] x [0, kd_max]``
+    (:class:`~pmdc.envs.pd.GainBounds`, default 40 and 10; its docstring says why).
+
+    ## Observation space
+
+    ``Box(-inf, inf, (12,), float64)`` (9 with ``local_velocity=False``):
+
+    | Index | Observation                                    | Unit |
+    |-------|------------------------------------------------|------|
+    | 0-2   | remote gripper position x_R                    | m    |
+    | 3-5   | remote gripper velocity                        | m/s  |
+    | 6-8   | local gripper position x_L (received)          | m    |
+    | 9-11  | local gripper velocity (received)              | m/s  |
+
+    Indices 0-8 are the paper's eq. 4 for the remote agent. "Received" is what the remote site has
+    of the local arm: ``operator_link_delay`` steps old (0 by default, as in the paper).
+
+    ## Reward
+
+    ``-||x_R - x_L||`` (eq. 5), against the true current local position. ``info`` holds
+    ``tracking_error`` (m), ``kp``, ``kd``, ``operator_success`` (the local block within 5 cm of
+    its goal, FetchPush's criterion) and, after a step, ``remote_action``.
+
+    ## Episodes and time
+
+    50 steps, truncated, as in the paper. The control period defaults to FetchPush's native
+    40 ms (20 substeps of 2 ms), which is what the paper's code ran; its text says 10 ms, at which
+    a 50-step episode lasts 0.5 s and a push rarely finishes.
+
+    ## Arguments
+
+    | Argument              | Default      | Meaning                                            |
+    |-----------------------|--------------|----------------------------------------------------|
+    | `operator`            | `"scripted"` | :class:`~pmdc.envs.operators.ScriptedPushOperator`, |
+    |                       |              | a `.npy`/`.csv` action trajectory, or a callable   |
+    | `gain_bounds`         | 40, 10       | :class:`~pmdc.envs.pd.GainBounds`                  |
+    | `operator_link_delay` | 0            | steps before the remote site sees the local state  |
+    | `local_velocity`      | `True`       | include the local velocity in the observation      |
+    | `control_period_ms`   | 40           | control period, a multiple of 2 ms                 |
+    | `episode_steps`       | 50           | steps before the episode is truncated              |
+    | `render_mode`         | `None`       | `"rgb_array"`: both arms side by side              |
+    | `width`, `height`     | 480          | size of each arm's rendered image                  |
+
+    Example:
+        >>> import gymnasium as gym, pmdc
+        >>> env = gym.make("pmdc/LocalRemotePush-v0")
+        >>> obs, info = env.reset(seed=0)
+        >>> obs.shape
+        (12,)
+        >>> bool(np.allclose(obs[0:3], obs[6:9]))  # both grippers start at the same place
+        True
+    """
+
+    local_action_size = 4
+
+    def __init__(
+        self,
+        *,
+        operator: Any = "scripted",
+        gain_bounds: GainBounds | None = None,
+        operator_link_delay: int = 0,
+        local_velocity: bool = True,
+        control_period_ms: float = 40,
+        episode_steps: int = 50,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+    ) -> None:
+        super().__init__(
+            operator=resolve_operator(operator, ScriptedPushOperator),
+            gain_bounds=gain_bounds or GainBounds(),
+            operator_link_delay=operator_link_delay,
+            local_velocity=local_velocity,
+            control_period_ms=control_period_ms,
+            episode_steps=episode_steps,
+            render_mode=render_mode,
+        )
+        fetch_push = _fetch_push_class()
+        self._sims = {
+            arm: fetch_push(
+                reward_type="dense", render_mode=render_mode, width=width, height=height
+            )
+            for arm in ("local", "remote")
+        }
+        for sim in self._sims.values():
+            sim.n_substeps = self.substeps
+        self._last: dict[str, LocalObservation] = {}
+
+    def _reset_arms(self, seed: int) -> LocalObservation:
+        for arm, sim in self._sims.items():
+            self._last[arm], _ = sim.reset(seed=seed)
+        return self._last["local"]
+
+    def _step_arms(self, local_action: np.ndarray, remote_action: np.ndarray) -> LocalObservation:
+        remote_command = np.append(remote_action, 0.0)  # the gripper stays blocked
+        for arm, command in (("local", local_action), ("remote", remote_command)):
+            self._last[arm], *_ = self._sims[arm].step(command)
+        return self._last["local"]
+
+    def _arm_state(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
+        observation = self._last[arm]["observation"]
+        velocity = observation[GRIP_VELOCITY_PER_STEP] / self.dt
+        return observation[GRIP_POSITION].copy(), velocity
+
+    def _operator_success(self) -> bool:
+        local = self._last["local"]
+        distance = np.linalg.norm(local["achieved_goal"] - local["desired_goal"])
+        return bool(distance < self._sims["local"].distance_threshold)
+
+    def _render_arms(self) -> np.ndarray:
+        frames = [self._sims[arm].render() for arm in ("local", "remote")]
+        return np.concatenate(frames, axis=1)
+
+    def close(self) -> None:
+        """Close both simulations."""
+        for sim in self._sims.values():
+            sim.close()
+        super().close()

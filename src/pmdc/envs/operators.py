@@ -1,0 +1,244 @@
+"""Operators: what drives the local arm.
+
+The paper's operator was a pre-trained SAC policy that its code does not ship. Ours are shipped:
+
+* :class:`ScriptedPushOperator`, a push expert for FetchPush;
+* :class:`PathOperator`, the point-mass twin's smooth random path follower;
+* :class:`TrajectoryOperator`, which replays a recorded action sequence from a file;
+* any callable from the local observation (a FetchPush-style dict with ``observation``,
+  ``achieved_goal`` and ``desired_goal``) to an action. An operator with a ``reset(observation,
+  np_random)`` method has it called at the start of every episode.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+LocalObservation = Mapping[str, np.ndarray]
+OperatorLike = Callable[[LocalObservation], np.ndarray]
+
+
+@runtime_checkable
+class ResettableOperator(Protocol):
+    """An operator with per-episode state."""
+
+    def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
+        """Start a new episode from ``observation``."""
+
+    def __call__(self, observation: LocalObservation) -> np.ndarray:
+        """The local arm's action for ``observation``."""
+
+
+class ScriptedPushOperator:
+    """A scripted push expert for FetchPush (observation layout of gymnasium-robotics).
+
+    Each step it looks at the block ``b``, the goal ``g`` and the gripper ``p`` in the table
+    plane, with the push direction ``d = (g - b) / |g - b|``:
+
+    1. *approach*: rise to a safe height above the table, then move to the pre-push point
+       ``b - standoff * d`` behind the block;
+    2. *descend* there to the block's height;
+    3. *push* along ``d`` (speed falling with the remaining distance), steering the block back
+       onto the line to the goal;
+    4. *re-plan* (back to 1) when the block slips off the gripper's face, i.e. the gripper is no
+       longer behind the block within ``lateral_tolerance``.
+
+    Args:
+        gain: proportional gain from position error (m) to action.
+        standoff: distance (m) behind the block's centre where the gripper starts a push.
+        lift: height (m) above the block's centre for moving around the block.
+        lateral_tolerance: sideways offset (m) from the push line beyond which it re-plans.
+    """
+
+    def __init__(
+        self,
+        *,
+        gain: float = 10.0,
+        standoff: float = 0.055,
+        lift: float = 0.06,
+        lateral_tolerance: float = 0.02,
+    ) -> None:
+        self.gain = gain
+        self.standoff = standoff
+        self.lift = lift
+        self.lateral_tolerance = lateral_tolerance
+        self._pushing = False
+
+    def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
+        """Forget the previous episode's phase."""
+        del observation, np_random
+        self._pushing = False
+
+    def __call__(self, observation: LocalObservation) -> np.ndarray:
+        """The gripper displacement command for this step (4-D, gripper channel 0)."""
+        obs = observation["observation"]
+        grip, block, goal = obs[0:3], obs[3:6], observation["desired_goal"]
+        to_goal = goal[:2] - block[:2]
+        distance = float(np.linalg.norm(to_goal))
+        if distance < 0.01:
+            return np.zeros(4)
+        direction = to_goal / distance
+        side = np.array([-direction[1], direction[0]])
+        relative = grip[:2] - block[:2]
+        along, lateral = float(relative @ direction), float(relative @ side)
+        height = grip[2] - block[2]
+
+        behind = along < -0.6 * self.standoff and abs(lateral) < self.lateral_tolerance
+        if self._pushing and not behind:
+            self._pushing = False  # the block slipped off the gripper's face: re-plan
+        if self._pushing:
+            # Push through the block towards the goal, correcting the sideways offset.
+            target_xy = block[:2] + direction * min(distance, 0.05) - side * lateral
+            target_z = block[2]
+        else:
+            pre_push = block[:2] - self.standoff * direction
+            over_pre_push = float(np.linalg.norm(grip[:2] - pre_push)) < 0.01
+            if over_pre_push:
+                target_xy, target_z = pre_push, block[2]
+                self._pushing = abs(height) < 0.01
+            elif height < self.lift - 0.02 and np.linalg.norm(relative) < 0.09:
+                target_xy, target_z = grip[:2], block[2] + self.lift  # rise clear of the block
+            else:
+                target_xy, target_z = pre_push, block[2] + self.lift
+        target = np.array([target_xy[0], target_xy[1], target_z])
+        return np.append(np.clip(self.gain * (target - grip), -1.0, 1.0), 0.0)
+
+
+class PathOperator:
+    """The point-mass twin's operator: follows a smooth random path to a random goal.
+
+    At reset it draws a path from the start position to the observation's ``desired_goal``: a
+    smoothstep blend plus a sinusoidal wiggle that vanishes at both ends, over ``episode_steps``.
+    Each step it commands ``gain * (path[t + 1] - x)``, clipped to ``[-1, 1]``.
+
+    Args:
+        episode_steps: length of the path in steps (the episode length).
+        wiggle: amplitude (m) of the sideways wiggle.
+        gain: proportional gain from position error (m) to action.
+    """
+
+    def __init__(self, *, episode_steps: int = 50, wiggle: float = 0.05, gain: float = 20.0):
+        self.episode_steps = episode_steps
+        self.wiggle = wiggle
+        self.gain = gain
+        self._path = np.zeros((episode_steps + 1, 3))
+        self._step = 0
+
+    def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
+        """Draw this episode's path."""
+        start = observation["achieved_goal"]
+        goal = observation["desired_goal"]
+        s = np.linspace(0.0, 1.0, self.episode_steps + 1)[:, None]
+        # Reach the goal at 80% of the episode and hold it there.
+        blend = np.clip(s / 0.8, 0.0, 1.0)
+        smooth = blend * blend * (3.0 - 2.0 * blend)
+        cycles = np_random.uniform(0.5, 1.5, size=3)
+        phase = np_random.uniform(0.0, 2.0 * np.pi, size=3)
+        amplitude = self.wiggle * np_random.uniform(-1.0, 1.0, size=3)
+        envelope = np.sin(np.pi * blend)
+        wiggle = amplitude * envelope * np.sin(2.0 * np.pi * cycles * blend + phase)
+        self._path = start + (goal - start) * smooth + wiggle
+        self._step = 0
+
+    def __call__(self, observation: LocalObservation) -> np.ndarray:
+        """The displacement command towards the next point of the path."""
+        position = observation["achieved_goal"]
+        target = self._path[min(self._step + 1, self.episode_steps)]
+        self._step += 1
+        return np.clip(self.gain * (target - position), -1.0, 1.0)
+
+
+class TrajectoryOperator:
+    """Replays a recorded sequence of local actions, one per step, then holds still.
+
+    Args:
+        actions: array of shape ``(steps, action_dim)``.
+    """
+
+    def __init__(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.ndim != 2 or actions.shape[0] == 0:
+            raise ValueError(
+                f"actions must have shape (steps, action_dim) with steps > 0, got {actions.shape}"
+            )
+        if not np.all(np.isfinite(actions)):
+            raise ValueError("actions must be finite, got NaN or infinite values")
+        self.actions = actions
+        self._step = 0
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> TrajectoryOperator:
+        """Load a trajectory from ``.npy`` or ``.csv`` (one action per row, no header)."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"operator trajectory file {str(path)!r} does not exist")
+        if path.suffix == ".npy":
+            actions = np.load(path)
+        elif path.suffix == ".csv":
+            actions = np.loadtxt(path, delimiter=",", ndmin=2)
+        else:
+            raise ValueError(
+                f"operator trajectory file must end in .npy or .csv, got {str(path)!r}"
+            )
+        return cls(actions)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the trajectory as ``.npy`` or ``.csv``, readable by :meth:`from_file`."""
+        path = Path(path)
+        if path.suffix == ".npy":
+            np.save(path, self.actions)
+        elif path.suffix == ".csv":
+            np.savetxt(path, self.actions, delimiter=",")
+        else:
+            raise ValueError(
+                f"operator trajectory file must end in .npy or .csv, got {str(path)!r}"
+            )
+
+    def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
+        """Replay from the first action."""
+        del observation, np_random
+        self._step = 0
+
+    def __call__(self, observation: LocalObservation) -> np.ndarray:
+        """The next recorded action, or zeros once the recording has run out."""
+        del observation
+        if self._step >= len(self.actions):
+            return np.zeros(self.actions.shape[1])
+        action = self.actions[self._step]
+        self._step += 1
+        return action
+
+
+def resolve_operator(operator: Any, default: Callable[[], OperatorLike]) -> OperatorLike:
+    """Turn the ``operator`` argument of an environment into an operator.
+
+    Args:
+        operator: ``None`` or ``"scripted"`` for the environment's default, a path to a
+            ``.npy``/``.csv`` trajectory, or a callable.
+        default: builds the environment's default operator.
+
+    Raises:
+        ValueError: for a string that is neither ``"scripted"`` nor an existing trajectory file.
+        TypeError: for anything else that is not callable.
+    """
+    if operator is None or operator == "scripted":
+        return default()
+    if isinstance(operator, (str, os.PathLike)):
+        path = Path(operator)
+        if path.suffix in (".npy", ".csv") and path.is_file():
+            return TrajectoryOperator.from_file(path)
+        raise ValueError(
+            f"operator must be 'scripted', a path to an existing .npy/.csv trajectory or a "
+            f"callable, got {str(operator)!r}"
+        )
+    if not callable(operator):
+        raise TypeError(
+            "operator must be 'scripted', a trajectory path or a callable, "
+            f"got {type(operator).__name__}"
+        )
+    return operator

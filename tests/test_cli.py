@@ -1,0 +1,45 @@
+import pytest
+
+from pmdc.cli import main
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def test_eval_prints_the_tracking_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "--env", POINT_MASS, "--kp", "20", "--kd", "2", "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "Kp=20 Kd=2: tracking error 0.0" in out and "over 2 episodes" in out
+
+
+def test_tune_pd_prints_the_best_gains_on_held_out_seeds(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = ["tune-pd", "--env", POINT_MASS, "--kp-grid", "5,20", "--kd-grid", "0"]
+    assert main([*argv, "--episodes", "1", "--eval-episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "2 fixed-gain PD controllers, best first" in out
+    assert "best fixed gains on held-out seeds" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["eval", "--env", POINT_MASS, "--kp", "99", "--kd", "0"], "kp must be in [0, 40]"),
+        (
+            ["eval", "--env", POINT_MASS, "--kp", "9", "--kd", "0", "--control-period-ms", "3"],
+            "control_period_ms must be a positive multiple",
+        ),
+        (["tune-pd", "--env", POINT_MASS, "--eval-episodes", "0"], "--eval-episodes must be >= 1"),
+    ],
+)
+def test_bad_input_exits_with_a_one_line_error(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_unknown_environment_is_refused_by_the_parser() -> None:
+    with pytest.raises(SystemExit):
+        main(["eval", "--env", "CartPole-v1", "--kp", "1", "--kd", "0"])
