@@ -25,10 +25,10 @@ def test_tuning_ranks_the_gains_and_beats_a_sluggish_controller() -> None:
     ("call", "message"),
     [
         (lambda: evaluate_fixed_gains("CartPole-v1", 1, 0), "env must be one of"),
-        (lambda: evaluate_fixed_gains(POINT_MASS, 50, 0), r"kp must be in \[0, 40\], got 50"),
+        (lambda: evaluate_fixed_gains(POINT_MASS, 61, 0), r"kp must be in \[0, 60\], got 61"),
         (lambda: evaluate_fixed_gains(POINT_MASS, 5, 0, episodes=0), "episodes must be"),
         (lambda: tune_fixed_gains(POINT_MASS, [], [0.0]), "must be non-empty"),
-        (lambda: tune_fixed_gains(POINT_MASS, [5, 20], [0, -1]), r"kd must be in \[0, 10\]"),
+        (lambda: tune_fixed_gains(POINT_MASS, [5, 20], [0, -1]), r"kd must be in \[0, 5\]"),
     ],
 )
 def test_bad_input_is_rejected(call, message: str) -> None:  # type: ignore[no-untyped-def]

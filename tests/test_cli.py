@@ -24,7 +24,7 @@ def test_tune_pd_prints_the_best_gains_on_held_out_seeds(
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["eval", "--env", POINT_MASS, "--kp", "99", "--kd", "0"], "kp must be in [0, 40]"),
+        (["eval", "--env", POINT_MASS, "--kp", "99", "--kd", "0"], "kp must be in [0, 60]"),
         (
             ["eval", "--env", POINT_MASS, "--kp", "9", "--kd", "0", "--control-period-ms", "3"],
             "control_period_ms must be a positive multiple",

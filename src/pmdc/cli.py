@@ -71,14 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument(
         "--kp-grid",
         type=_float_list,
-        default=[float(kp) for kp in np.linspace(5, 40, 8)],
-        help="comma-separated Kp values (default: 5,10,...,40)",
+        default=[float(kp) for kp in np.linspace(5, 60, 12)],
+        help="comma-separated Kp values (default: 5,10,...,60)",
     )
     tune.add_argument(
         "--kd-grid",
         type=_float_list,
-        default=[0.0, 2.5, 5.0, 7.5, 10.0],
-        help="comma-separated Kd values (default: 0,2.5,5,7.5,10)",
+        default=[0.0, 1.25, 2.5, 3.75, 5.0],
+        help="comma-separated Kd values (default: 0,1.25,2.5,3.75,5)",
     )
     tune.add_argument(
         "--episodes", type=int, default=5, help="episodes per grid point (default: 5)"

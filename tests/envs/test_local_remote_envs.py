@@ -62,7 +62,7 @@ def test_reward_is_minus_the_tracking_error(env: LocalRemoteEnv) -> None:
         obs, reward, terminated, truncated, info = env.step(np.array([0.0, -1.0]))
         assert reward == -info["tracking_error"]
         assert info["tracking_error"] == pytest.approx(np.linalg.norm(obs[0:3] - obs[6:9]))
-        assert info["kp"] == 20.0 and info["kd"] == 0.0
+        assert info["kp"] == env.gain_bounds.kp_max / 2 and info["kd"] == 0.0
         assert isinstance(info["operator_success"], bool)
         assert not terminated and not truncated
 
@@ -81,7 +81,8 @@ def test_pd_controller_drives_the_remote_arm(env: LocalRemoteEnv) -> None:
     error = obs[6:9] - obs[0:3]
     previous = env._previous_error
     _, _, _, _, info = env.step(np.array([0.0, 0.0]))
-    expected = np.clip(20.0 * error + 5.0 * (error - previous), -1.0, 1.0)
+    kp, kd = env.gain_bounds.high / 2
+    expected = np.clip(kp * error + kd * (error - previous), -1.0, 1.0)
     np.testing.assert_allclose(info["remote_action"], expected)
 
 
@@ -90,7 +91,7 @@ def test_zero_gains_leave_the_remote_arm_behind(env: LocalRemoteEnv) -> None:
     errors = [env.step(np.array([-1.0, -1.0]))[4]["tracking_error"] for _ in range(30)]
     tracked = [env.step(np.array([0.0, -1.0]))[4]["tracking_error"] for _ in range(20)]
     assert max(errors) > 0.03  # the operator moves away, the remote arm stays
-    assert tracked[-1] < 0.5 * errors[-1]  # Kp = 20 catches up
+    assert tracked[-1] < 0.5 * errors[-1]  # half the largest Kp catches up
 
 
 def test_control_period_sets_dt_and_fps() -> None:

@@ -41,3 +41,23 @@ def test_gains_outside_the_bounds_are_rejected(kp: float, kd: float, name: str) 
 def test_gain_bounds_must_be_positive_and_finite(value: float) -> None:
     with pytest.raises(ValueError, match="kp_max must be a finite number > 0"):
         GainBounds(kp_max=value)
+
+
+@pytest.mark.parametrize("kp_fraction", [0.1, 1.0])
+@pytest.mark.parametrize("kd_fraction", [0.0, 1.0])
+def test_every_corner_of_the_default_box_settles_on_the_point_mass(
+    kp_fraction: float, kd_fraction: float
+) -> None:
+    import gymnasium as gym
+
+    from pmdc.envs.operators import TrajectoryOperator
+
+    step_then_hold = TrajectoryOperator(np.array([[0.4, 0.0, 0.6], [0.4, 0.0, 0.6]]))
+    env = gym.make(
+        "pmdc/LocalRemotePointMass-v0", operator=step_then_hold, episode_steps=100
+    ).unwrapped
+    bounds = env.gain_bounds
+    action = bounds.action_from_gains(kp_fraction * bounds.kp_max, kd_fraction * bounds.kd_max)
+    env.reset(seed=0)
+    errors = [env.step(action)[4]["tracking_error"] for _ in range(100)]
+    assert max(errors) > 0.02 and np.mean(errors[-20:]) < 0.003

@@ -39,7 +39,7 @@ class LocalRemotePushEnv(LocalRemoteEnv):
     ## Action space
 
     ``Box(-1, 1, (2,), float32)``: the gains, mapped linearly onto ``[0, kp_max] x [0, kd_max]``
-    (:class:`~pmdc.envs.pd.GainBounds`, default 40 and 10; its docstring says why).
+    (:class:`~pmdc.envs.pd.GainBounds`, default 60 and 5; its docstring says why).
 
     ## Observation space
 
@@ -73,7 +73,7 @@ class LocalRemotePushEnv(LocalRemoteEnv):
     |-----------------------|--------------|----------------------------------------------------|
     | `operator`            | `"scripted"` | :class:`~pmdc.envs.operators.ScriptedPushOperator`, |
     |                       |              | a `.npy`/`.csv` action trajectory, or a callable   |
-    | `gain_bounds`         | 40, 10       | :class:`~pmdc.envs.pd.GainBounds`                  |
+    | `gain_bounds`         | 60, 5        | :class:`~pmdc.envs.pd.GainBounds`                  |
     | `operator_link_delay` | 0            | steps before the remote site sees the local state  |
     | `local_velocity`      | `True`       | include the local velocity in the observation      |
     | `control_period_ms`   | 40           | control period, a multiple of 2 ms                 |

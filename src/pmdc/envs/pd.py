@@ -4,8 +4,8 @@ The agent does not move the remote arm itself: each step it picks the gains (Kp,
 controller that runs at the remote site. Its action lives in ``[-1, 1]^2`` and is mapped
 linearly onto the box ``[0, kp_max] x [0, kd_max]``.
 
-Why the default box is ``Kp in [0, 40]``, ``Kd in [0, 10]``
--------------------------------------------------------------
+Why the default box is ``Kp in [0, 60]``, ``Kd in [0, 5]``
+-----------------------------------------------------------
 FetchPush moves the gripper's mocap target by ``0.05 * a`` metres per step for an action
 ``a in [-1, 1]``. If the arm followed that target exactly, the loop with the PD law
 ``a = Kp*e + Kd*(e_t - e_{t-1})`` and a fixed operator would be
@@ -16,14 +16,19 @@ whose characteristic polynomial ``z^2 - (1 - c(Kp + Kd)) z - c Kd`` is stable (J
 ``Kp > 0``, ``Kd < 1/c = 20`` and ``Kp + 2 Kd < 2/c = 40``. For the P loop alone
 ``x <- x + 0.05 Kp e`` that is ``0 < Kp < 40``, with dead-beat at ``Kp = 20``. The real arm lags
 its target (about 0.6 of a commanded displacement arrives in the first 40 ms step), so it tolerates
-more: measured on FetchPush, the P loop stays stable up to about ``Kp = 80`` (the bound of the
-paper's public code) and diverges near 90; ``benchmarks/pd_stability.py`` prints both boundaries.
+more: after a 3.6 cm step of the operator, FetchPush's P loop settles up to ``Kp = 70`` and no
+longer from 75 (with ``Kd = 5``: 60 and 65; ``Kd = 10``: 50 and 55), and the point-mass twin has
+the same boundaries. ``python benchmarks/pd_stability.py`` prints them.
 
-The default box therefore takes the whole ideal-loop P range, ``Kp <= 40``, and ``Kd <= 10``: every
-gain pair in it is stable on both simulated arms (measured), so the agent cannot destabilise the
-remote arm by itself, which is the safety the paper claims for PD-based adaptive control, while
-the box still spans slow (``Kp ~ 5``), dead-beat and lightly damped behaviour for the agent to
-schedule between.
+The default box is the rectangle of that measured region with ``Kd <= 5``: every gain pair in it
+settles on both simulated arms (``pd_stability.py`` checks an 8 x 5 grid), so the agent cannot
+destabilise the remote arm by itself, which is the safety the paper claims for PD-based adaptive
+control. It reaches past the ideal loop's 40 because the best fixed gains without delay lie there
+(``pmdc tune-pd``: ``Kp`` 50-60 on both arms), and it still spans slow (``Kp ~ 5``) to nearly
+oscillating behaviour for the agent to schedule between. A larger ``Kd`` buys nothing measurable
+here (the tuned error grows with it) and shrinks the stable ``Kp`` range. The paper's public
+code allowed ``[-80, 80]`` for each gain, a box whose negative gains and ``Kp >= 75`` make the
+loop diverge; pass a wider :class:`GainBounds` to study that.
 """
 
 from __future__ import annotations
@@ -45,8 +50,8 @@ class GainBounds:
         kd_max: largest derivative gain (per metre of error change per step).
     """
 
-    kp_max: float = 40.0
-    kd_max: float = 10.0
+    kp_max: float = 60.0
+    kd_max: float = 5.0
 
     def __post_init__(self) -> None:
         for name in ("kp_max", "kd_max"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,13 +40,29 @@ class PointMassDynamics:
         self, position: np.ndarray, velocity: np.ndarray, action: np.ndarray, substeps: int
     ) -> tuple[np.ndarray, np.ndarray]:
         """One control period: the next ``(position, velocity)``."""
-        h = PHYSICS_STEP_MS / 1000.0
         target = position + FETCH_DISPLACEMENT_PER_ACTION * np.clip(action, -1.0, 1.0)
-        x, v = position.astype(np.float64), velocity.astype(np.float64)
-        for _ in range(substeps):
-            v = v + h * (self.omega**2 * (target - x) - 2.0 * self.zeta * self.omega * v)
-            x = x + h * v
-        return x, v
+        position, velocity = self.transition(substeps) @ np.stack([position, velocity, target])
+        return position, velocity
+
+    def transition(self, substeps: int) -> np.ndarray:
+        """The control period as one linear map: ``[x', v'] = M @ [x, v, x*]``, per axis.
+
+        The semi-implicit Euler substeps are linear in ``(x, v, x*)``, so composing them once
+        gives the same map that stepping them one by one would.
+        """
+        return _transition(self.omega, self.zeta, substeps)
+
+
+@functools.cache
+def _transition(omega: float, zeta: float, substeps: int) -> np.ndarray:
+    h = PHYSICS_STEP_MS / 1000.0
+    x, v, target = np.eye(3)  # each row: how x, v and x* depend on the initial (x, v, x*)
+    for _ in range(substeps):
+        v = v + h * (omega**2 * (target - x) - 2.0 * zeta * omega * v)
+        x = x + h * v
+    matrix = np.stack([x, v])
+    matrix.setflags(write=False)
+    return matrix
 
 
 class LocalRemotePointMassEnv(LocalRemoteEnv):
@@ -60,7 +77,7 @@ class LocalRemotePointMassEnv(LocalRemoteEnv):
     ## Action space
 
     ``Box(-1, 1, (2,), float32)``: the gains, mapped linearly onto ``[0, kp_max] x [0, kd_max]``
-    (:class:`~pmdc.envs.pd.GainBounds`, default 40 and 10).
+    (:class:`~pmdc.envs.pd.GainBounds`, default 60 and 5).
 
     ## Observation space
 
@@ -86,7 +103,7 @@ class LocalRemotePointMassEnv(LocalRemoteEnv):
     | Argument              | Default      | Meaning                                           |
     |-----------------------|--------------|---------------------------------------------------|
     | `operator`            | `"scripted"` | the operator, a trajectory file or a callable     |
-    | `gain_bounds`         | 40, 10       | :class:`~pmdc.envs.pd.GainBounds`                 |
+    | `gain_bounds`         | 60, 5        | :class:`~pmdc.envs.pd.GainBounds`                 |
     | `operator_link_delay` | 0            | steps before the remote site sees the local state |
     | `local_velocity`      | `True`       | include the local velocity in the observation     |
     | `control_period_ms`   | 40           | control period, a multiple of 2 ms                |
