@@ -89,3 +89,11 @@ def test_resolve_operator_accepts_callables_and_the_default() -> None:
     assert resolve_operator(hold, ScriptedPushOperator) is hold
     assert isinstance(resolve_operator(None, ScriptedPushOperator), ScriptedPushOperator)
     assert isinstance(resolve_operator("scripted", ScriptedPushOperator), ScriptedPushOperator)
+
+
+@pytest.mark.parametrize(("period", "gain"), [(10, 5.0), (40, 10.0), (80, 10.0)])
+def test_the_push_operator_gain_follows_the_control_period(period: float, gain: float) -> None:
+    assert ScriptedPushOperator.for_control_period(period).gain == pytest.approx(gain)
+    env = gym.make("pmdc/LocalRemotePush-v0", control_period_ms=period).unwrapped
+    assert env.operator.gain == pytest.approx(gain)
+    env.close()

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from pmdc.envs.base import LocalRemoteEnv
+from pmdc.envs.base import PHYSICS_STEP_MS, LocalRemoteEnv, substeps_for
 from pmdc.envs.operators import LocalObservation, ScriptedPushOperator, resolve_operator
 from pmdc.envs.pd import GainBounds
 
@@ -67,12 +67,15 @@ class LocalRemotePushEnv(LocalRemoteEnv):
     40 ms (20 substeps of 2 ms), which is what the paper's code ran; its text says 10 ms, at which
     a 50-step episode lasts 0.5 s and a push rarely finishes.
 
+    The default operator is :meth:`ScriptedPushOperator.for_control_period
+    <pmdc.envs.operators.ScriptedPushOperator.for_control_period>`, whose gain suits the period.
+
     ## Arguments
 
     | Argument              | Default      | Meaning                                            |
     |-----------------------|--------------|----------------------------------------------------|
-    | `operator`            | `"scripted"` | :class:`~pmdc.envs.operators.ScriptedPushOperator`, |
-    |                       |              | a `.npy`/`.csv` action trajectory, or a callable   |
+    | `operator`            | `"scripted"` | the push expert, a `.npy`/`.csv` trajectory of     |
+    |                       |              | local actions, or a callable (see above)           |
     | `gain_bounds`         | 60, 5        | :class:`~pmdc.envs.pd.GainBounds`                  |
     | `operator_link_delay` | 0            | steps before the remote site sees the local state  |
     | `local_velocity`      | `True`       | include the local velocity in the observation      |
@@ -106,8 +109,11 @@ class LocalRemotePushEnv(LocalRemoteEnv):
         width: int = 480,
         height: int = 480,
     ) -> None:
+        period = substeps_for(control_period_ms) * PHYSICS_STEP_MS
         super().__init__(
-            operator=resolve_operator(operator, ScriptedPushOperator),
+            operator=resolve_operator(
+                operator, lambda: ScriptedPushOperator.for_control_period(period)
+            ),
             gain_bounds=gain_bounds or GainBounds(),
             operator_link_delay=operator_link_delay,
             local_velocity=local_velocity,

@@ -49,7 +49,8 @@ class ScriptedPushOperator:
        longer behind the block within ``lateral_tolerance``.
 
     Args:
-        gain: proportional gain from position error (m) to action.
+        gain: proportional gain from position error (m) to action; use
+            :meth:`for_control_period` for the gain that suits a control period.
         standoff: distance (m) behind the block's centre where the gripper starts a push.
         lift: height (m) above the block's centre for moving around the block.
         lateral_tolerance: sideways offset (m) from the push line beyond which it re-plans.
@@ -68,6 +69,17 @@ class ScriptedPushOperator:
         self.lift = lift
         self.lateral_tolerance = lateral_tolerance
         self._pushing = False
+
+    @classmethod
+    def for_control_period(cls, control_period_ms: float) -> ScriptedPushOperator:
+        """The operator with its gain set for a control period: ``10 * sqrt(min(period, 40) / 40)``.
+
+        A shorter period leaves the arm less time to follow each command, so the 40 ms gain
+        overshoots. Measured over 50 seeds with 2 s episodes: 90% success at 10 ms with gain 5
+        (16-22% with 10 or 20), 100% at 20 ms with gain 7 (78% with 10), 96% at 40 ms with 10
+        (30% with 15), and at 80 ms 92% with 10 against 72% with 14, hence the cap.
+        """
+        return cls(gain=10.0 * float(np.sqrt(min(control_period_ms, 40.0) / 40.0)))
 
     def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
         """Forget the previous episode's phase."""
