@@ -43,3 +43,26 @@ def test_bad_input_exits_with_a_one_line_error(
 def test_unknown_environment_is_refused_by_the_parser() -> None:
     with pytest.raises(SystemExit):
         main(["eval", "--env", "CartPole-v1", "--kp", "1", "--kd", "0"])
+
+
+def test_delays_lists_the_presets_in_steps_and_milliseconds(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["delays", "--control-period-ms", "40"]) == 0
+    out = capsys.readouterr().out
+    assert "paper-90-130: action 8 + observation 1-5 steps = 360-520 ms at 40 ms/step" in out
+
+
+def test_eval_under_a_delay_preset(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["eval", "--env", POINT_MASS, "--kp", "50", "--kd", "0", "--episodes", "2"]
+    assert main([*argv, "--delay", "paper-250-290"]) == 0
+    delayed = capsys.readouterr().out
+    assert main(argv) == 0
+    direct = capsys.readouterr().out
+    assert "paper-250-290: action 24" in delayed
+
+    def error(out: str) -> float:
+        return float(out.split("tracking error ")[1].split(" ")[0])
+
+    # The gains sent take 24 steps to arrive; until then the remote site runs mid-range gains.
+    assert error(delayed) > error(direct)

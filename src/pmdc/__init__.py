@@ -24,4 +24,6 @@ gym.register(
     entry_point="pmdc.envs.point_mass:LocalRemotePointMassEnv",
 )
 
-__all__ = ["ENV_IDS", "__version__"]
+from pmdc.make import METHODS, make_env  # noqa: E402  (after registration)
+
+__all__ = ["ENV_IDS", "METHODS", "__version__", "make_env"]

@@ -1,6 +1,9 @@
 """The classical baseline: a PD controller with fixed gains, evaluated and grid-tuned.
 
-The paper has no such row; it is what the learned, adaptive gains must beat.
+The paper has no such row; it is what the learned, adaptive gains must beat. Under a delay
+preset the gains travel through the channel like any agent's action, so until the first one
+arrives the remote site applies the channel's initial action (zeros: mid-range gains). The
+tracking error is measured at the environment, every environment step.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import numpy as np
 
 import pmdc
 from pmdc.envs.base import LocalRemoteEnv, check_integer
+from pmdc.make import make_env
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,26 +41,32 @@ class TrackingResult:
     operator_success: float
 
 
-def _make_env(env_id: str, env_kwargs: dict[str, Any] | None) -> LocalRemoteEnv:
+def _make_env(
+    env_id: str, delay: str, env_kwargs: dict[str, Any] | None
+) -> tuple[gym.Env[Any, Any], LocalRemoteEnv]:
     if env_id not in pmdc.ENV_IDS:
         raise ValueError(f"env must be one of {list(pmdc.ENV_IDS)}, got {env_id!r}")
-    env = gym.make(env_id, **(env_kwargs or {})).unwrapped
-    assert isinstance(env, LocalRemoteEnv)
-    return env
+    env = make_env(env_id, delay=delay, method="sac", **(env_kwargs or {}))
+    system = env.unwrapped
+    assert isinstance(system, LocalRemoteEnv)
+    return env, system
 
 
 def _run_episodes(
-    env: LocalRemoteEnv, kp: float, kd: float, episodes: int, seed: int
+    env: gym.Env[Any, Any], system: LocalRemoteEnv, kp: float, kd: float, episodes: int, seed: int
 ) -> TrackingResult:
-    action = env.gain_bounds.action_from_gains(kp, kd)
+    action = system.gain_bounds.action_from_gains(kp, kd)
     errors, successes = [], []
     for episode in range(episodes):
         env.reset(seed=seed + episode)
-        truncated, info = False, dict[str, Any]()
-        while not truncated:
-            _, _, _, truncated, info = env.step(action)
-            errors.append(info["tracking_error"])
-        successes.append(info["operator_success"])
+        done, last = False, dict[str, Any]()
+        while not done:
+            _, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            if "environment_info" in info:  # the channel's view of the environment's own step
+                last = info["environment_info"]
+                errors.append(last["tracking_error"])
+        successes.append(last["operator_success"])
     return TrackingResult(
         kp=float(kp),
         kd=float(kd),
@@ -74,16 +84,17 @@ def evaluate_fixed_gains(
     *,
     episodes: int = 10,
     seed: int = 0,
+    delay: str = "none",
     env_kwargs: dict[str, Any] | None = None,
 ) -> TrackingResult:
     """Run ``episodes`` episodes (seeds ``seed, seed + 1, ...``) with constant gains.
 
     Raises:
-        ValueError: for an unknown environment, gains outside the environment's bounds or
-            ``episodes < 1``, before any episode runs.
+        ValueError: for an unknown environment or delay preset, gains outside the
+            environment's bounds or ``episodes < 1``, before any episode runs.
     """
     return tune_fixed_gains(
-        env_id, [kp], [kd], episodes=episodes, seed=seed, env_kwargs=env_kwargs
+        env_id, [kp], [kd], episodes=episodes, seed=seed, delay=delay, env_kwargs=env_kwargs
     )[0]
 
 
@@ -94,6 +105,7 @@ def tune_fixed_gains(
     *,
     episodes: int = 5,
     seed: int = 0,
+    delay: str = "none",
     env_kwargs: dict[str, Any] | None = None,
 ) -> list[TrackingResult]:
     """Grid-search the fixed gains; the results, best (lowest mean error) first.
@@ -101,20 +113,22 @@ def tune_fixed_gains(
     Every grid point is evaluated on the same seeds, so the comparison is paired.
 
     Raises:
-        ValueError: for an unknown environment, an empty grid, a gain outside the environment's
-            bounds or ``episodes < 1``, before any episode runs.
+        ValueError: for an unknown environment or delay preset, an empty grid, a gain outside
+            the environment's bounds or ``episodes < 1``, before any episode runs.
     """
     check_integer("episodes", episodes, minimum=1)
     if len(kp_grid) == 0 or len(kd_grid) == 0:
         raise ValueError(
             f"kp_grid and kd_grid must be non-empty, got {list(kp_grid)} and {list(kd_grid)}"
         )
-    env = _make_env(env_id, env_kwargs)
+    env, system = _make_env(env_id, delay, env_kwargs)
     try:
         for kp in kp_grid:
             for kd in kd_grid:
-                env.gain_bounds.action_from_gains(kp, kd)  # validate the whole grid first
-        results = [_run_episodes(env, kp, kd, episodes, seed) for kp in kp_grid for kd in kd_grid]
+                system.gain_bounds.action_from_gains(kp, kd)  # validate the whole grid first
+        results = [
+            _run_episodes(env, system, kp, kd, episodes, seed) for kp in kp_grid for kd in kd_grid
+        ]
     finally:
         env.close()
     return sorted(results, key=lambda result: result.mean_error)

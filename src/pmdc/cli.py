@@ -1,4 +1,4 @@
-"""The ``pmdc`` command line: ``pmdc eval`` and ``pmdc tune-pd`` (the fixed-gain PD baseline)."""
+"""The ``pmdc`` command line: ``eval`` and ``tune-pd`` (the fixed-gain PD baseline), ``delays``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import numpy as np
 
 import pmdc
 from pmdc.baseline import TrackingResult, evaluate_fixed_gains, tune_fixed_gains
+from pmdc.delays import PRESETS
 
 #: Held-out seeds for the evaluation after tuning start here, away from the tuning seeds.
 HELD_OUT_SEED = 10_000
@@ -50,6 +51,13 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
         help="control period, a multiple of 2 ms (default: %(default)s)",
     )
     parser.add_argument("--seed", type=int, default=0, help="first episode seed")
+    parser.add_argument(
+        "--delay",
+        default="none",
+        choices=list(PRESETS),
+        help="delay preset between the gains and the remote site (default: %(default)s); "
+        "`pmdc delays` lists them in steps and milliseconds",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -65,6 +73,16 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--kp", type=float, required=True, help="proportional gain")
     evaluate.add_argument("--kd", type=float, required=True, help="derivative gain")
     evaluate.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
+
+    delays = commands.add_parser(
+        "delays", help="list the delay presets in steps and in milliseconds"
+    )
+    delays.add_argument(
+        "--control-period-ms",
+        type=float,
+        default=40.0,
+        help="control period that converts steps to milliseconds (default: %(default)s)",
+    )
 
     tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
     _add_env_arguments(tune)
@@ -96,6 +114,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``pmdc`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
+        if args.command == "delays":
+            for preset in PRESETS.values():
+                print(preset.describe(args.control_period_ms))
+            return 0
         if args.command == "eval":
             result = evaluate_fixed_gains(
                 args.env,
@@ -103,8 +125,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.kd,
                 episodes=args.episodes,
                 seed=args.seed,
+                delay=args.delay,
                 env_kwargs=_env_kwargs(args),
             )
+            print(PRESETS[args.delay].describe(args.control_period_ms))
             print(_describe(result))
         elif args.command == "tune-pd":
             if args.eval_episodes < 1:
@@ -115,8 +139,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.kd_grid,
                 episodes=args.episodes,
                 seed=args.seed,
+                delay=args.delay,
                 env_kwargs=_env_kwargs(args),
             )
+            print(PRESETS[args.delay].describe(args.control_period_ms))
             print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
             for result in results[:5]:
                 print("  " + _describe(result))
@@ -127,9 +153,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 best.kd,
                 episodes=args.eval_episodes,
                 seed=HELD_OUT_SEED + args.seed,
+                delay=args.delay,
                 env_kwargs=_env_kwargs(args),
             )
-            print("best fixed gains on held-out seeds, no delay:")
+            print(f"best fixed gains on held-out seeds, delay {args.delay}:")
             print("  " + _describe(held_out))
     except (ValueError, TypeError, FileNotFoundError) as error:
         print(f"pmdc {args.command}: error: {error}", file=sys.stderr)

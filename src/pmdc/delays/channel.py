@@ -1,0 +1,264 @@
+"""The delay channel between an agent and its environment: ``RandomDelay``.
+
+Time is counted in agent steps. Agent step ``t`` sends action ``a_t`` and runs environment step
+``t`` (while the environment's episode lasts). The contract, which the tests pin:
+
+* An action sent at step ``t`` with delay ``k`` reaches the environment at its step ``t + k``. The
+  environment applies the most recently *sent* action that has arrived; before any has arrived it
+  applies ``initial_action``. Delay 0 means applied at once.
+* The observation produced by environment step ``j`` with delay ``k`` reaches the agent at step
+  ``j + k``. The agent receives the most recently *produced* observation that has arrived, so
+  what it sees never goes back in time (a late, older packet is ignored). Before the first one
+  arrives it sees the reset observation.
+* Rewards travel with observations: every packet carries the cumulative reward of its episode so
+  far, and the agent is paid the increase since the observation it held before. So it is credited
+  when it learns of a state, a lost or overtaken packet loses no reward, and an episode's rewards
+  add up to the environment's.
+* Termination and truncation travel with the observation that carries them: the agent's episode
+  ends when the final observation reaches it, up to ``max observation delay`` steps after the
+  environment's episode ended. Those extra steps run no environment step; the actions sent in
+  them are never applied. ``info["environment_steps"]`` keeps the honest count. The final packet
+  is never lost (an end-of-episode message is delivered reliably); any other packet of either
+  direction is lost with the configured probability and never arrives.
+
+``info`` carries the ``info`` of the received observation, plus:
+
+* ``observation_age``: steps since the returned observation was produced (the reset observation
+  counts as produced at reset);
+* ``action_age``: steps since the action applied at the environment this step was sent (the
+  initial action counts as sent just before the episode), -1 when no environment step ran;
+* ``applied_action``: that action;
+* ``environment_steps``: environment steps run so far this episode;
+* ``environment_info``: the ``info`` of the environment step run this step (absent when none
+  ran), for logging and evaluation only: an agent reading it would see through the delay.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from pmdc.delays.distributions import DelayDistribution, as_distribution
+
+
+@dataclass(frozen=True)
+class _ObservationPacket:
+    produced: int  # environment step that produced it, -1 for the reset observation
+    observation: Any
+    cumulative_reward: float
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any]
+
+
+def _fresh(value: Any) -> Any:
+    """A copy of the arrays, dicts and lists in ``value``, sharing only immutable leaves.
+
+    Much cheaper than ``copy.deepcopy`` on the small observations and infos of a step.
+    """
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, dict):
+        return {key: _fresh(item) for key, item in value.items()}
+    if type(value) in (list, tuple):
+        return type(value)(_fresh(item) for item in value)
+    return value
+
+
+def _check_loss(name: str, value: float) -> float:
+    if not 0.0 <= value < 1.0:
+        raise ValueError(f"{name} must be a probability in [0, 1), got {value!r}")
+    return float(value)
+
+
+class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
+    """Constant, random, empirical or replayed delays on both directions, with packet loss.
+
+    The module docstring states the contract. This is the unseen view (plain SAC: the latest
+    observation only); :func:`pmdc.delays.augmented_view` and :func:`pmdc.delays.stochastic_view`
+    add the actions in flight.
+
+    Args:
+        env: any Gymnasium environment.
+        action_delay: an ``int`` (steps), a ``"80ms"`` string, an inclusive ``(min, max)`` pair of
+            either, or a :class:`~pmdc.delays.DelayDistribution`.
+        observation_delay: the same, for observations (and the rewards they carry).
+        action_loss: probability that an action packet is lost.
+        observation_loss: probability that an observation packet is lost.
+        initial_action: applied until the first action arrives; zeros by default.
+        control_period_ms: for millisecond delays; read from ``env.unwrapped.control_period_ms``
+            when not given.
+        seed: used by the first ``reset()`` called without a seed, for the environment and the
+            channel alike; ``reset(seed=s)`` reseeds both from ``s``.
+
+    Example:
+        >>> import gymnasium as gym, pmdc
+        >>> from pmdc.delays import RandomDelay
+        >>> env = RandomDelay(gym.make("pmdc/LocalRemotePointMass-v0"), "320ms", (1, 5))
+        >>> env.action_delay, env.observation_delay
+        (ConstantDelay(8), UniformDelay(1, 5))
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        >>> info["action_age"], 1 <= info["observation_age"] + 1 <= 6
+        (1, True)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        action_delay: Any = 0,
+        observation_delay: Any = 0,
+        *,
+        action_loss: float = 0.0,
+        observation_loss: float = 0.0,
+        initial_action: Any = None,
+        control_period_ms: float | None = None,
+        seed: int | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            action_delay=action_delay,
+            observation_delay=observation_delay,
+            action_loss=action_loss,
+            observation_loss=observation_loss,
+            initial_action=initial_action,
+            control_period_ms=control_period_ms,
+            seed=seed,
+        )
+        gym.Wrapper.__init__(self, env)
+        if control_period_ms is None:
+            control_period_ms = getattr(env.unwrapped, "control_period_ms", None)
+        self.action_delay: DelayDistribution = as_distribution(
+            "action_delay", action_delay, control_period_ms
+        )
+        self.observation_delay: DelayDistribution = as_distribution(
+            "observation_delay", observation_delay, control_period_ms
+        )
+        self.action_loss = _check_loss("action_loss", action_loss)
+        self.observation_loss = _check_loss("observation_loss", observation_loss)
+        if initial_action is None:
+            initial_action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        if not env.action_space.contains(np.asarray(initial_action, env.action_space.dtype)):
+            raise ValueError(
+                f"initial_action must lie in the action space {env.action_space}, "
+                f"got {initial_action!r}"
+            )
+        self.initial_action = np.asarray(initial_action, dtype=env.action_space.dtype)
+        self._rng = np.random.default_rng()
+        self._first_seed = seed
+
+        self._step = 0  # agent steps this episode
+        self._environment_steps = 0
+        self._environment_done = False
+        self._cumulative_reward = 0.0
+        self._actions_in_flight: list[tuple[int, int, np.ndarray]] = []  # (arrival, sent, action)
+        self._applied: tuple[int, np.ndarray] = (-1, self.initial_action)  # (sent, action)
+        self._observations_in_flight: list[tuple[int, _ObservationPacket]] = []
+        self._received: _ObservationPacket | None = None
+
+    @property
+    def max_total_delay(self) -> int:
+        """The longest round trip: the A-SAC view carries this many actions."""
+        return self.action_delay.max_steps + self.observation_delay.max_steps
+
+    @property
+    def stochastic_range(self) -> int:
+        """Width of the random part of the round trip: the PMDC view carries this many actions."""
+        return self.max_total_delay - self.action_delay.min_steps - self.observation_delay.min_steps
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the environment and empty both directions of the channel."""
+        if seed is None:
+            seed, self._first_seed = self._first_seed, None
+        if seed is not None:
+            self._rng = np.random.default_rng([seed, 0xDE1A7])  # a stream apart from the env's
+        observation, info = self.env.reset(seed=seed, options=options)
+        for distribution in (self.action_delay, self.observation_delay):
+            distribution.start_episode(self._rng)
+        self._step = 0
+        self._environment_steps = 0
+        self._environment_done = False
+        self._cumulative_reward = 0.0
+        self._actions_in_flight = []
+        self._applied = (-1, self.initial_action)
+        self._observations_in_flight = []
+        self._received = _ObservationPacket(-1, observation, 0.0, False, False, info)
+        return observation, {**info, "observation_age": 0, "environment_steps": 0}
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Send ``action``, run one environment step if its episode lasts, deliver what arrives."""
+        if self._received is None:
+            raise RuntimeError("call reset() before step()")
+        action = self._checked(action)
+        t = self._step
+        if self._rng.random() >= self.action_loss:
+            arrival = t + self.action_delay.sample(self._rng)
+            self._actions_in_flight.append((arrival, t, action))
+
+        extra: dict[str, Any] = {"action_age": -1}
+        if not self._environment_done:
+            self._deliver_actions(t)
+            sent, applied = self._applied
+            observation, reward, terminated, truncated, info = self.env.step(applied)
+            self._environment_steps += 1
+            self._cumulative_reward += float(reward)
+            self._environment_done = terminated or truncated
+            packet = _ObservationPacket(
+                t, observation, self._cumulative_reward, terminated, truncated, info
+            )
+            if self._environment_done or self._rng.random() >= self.observation_loss:
+                arrival = t + self.observation_delay.sample(self._rng)
+                self._observations_in_flight.append((arrival, packet))
+            extra = {
+                "action_age": t - sent,
+                "applied_action": applied.copy(),
+                "environment_info": info,
+            }
+        previous = self._received
+        self._deliver_observations(t)
+        received = self._received
+        self._step += 1
+        reward = received.cumulative_reward - previous.cumulative_reward
+        info = {
+            **_fresh(received.info),
+            **extra,
+            "observation_age": t - received.produced,
+            "environment_steps": self._environment_steps,
+        }
+        # A held packet may be returned again: hand out copies (Gymnasium's checker insists).
+        observation = _fresh(received.observation)
+        return observation, reward, received.terminated, received.truncated, info
+
+    def _checked(self, action: Any) -> np.ndarray:
+        space = self.env.action_space
+        array = np.asarray(action, dtype=space.dtype)
+        if space.shape is not None and array.shape != space.shape:
+            raise ValueError(f"action must have shape {space.shape}, got shape {array.shape}")
+        if np.issubdtype(array.dtype, np.floating) and not np.all(np.isfinite(array)):
+            raise ValueError(f"action must be finite, got {array.tolist()}")
+        return array.copy()
+
+    def _deliver_actions(self, t: int) -> None:
+        """Apply the newest sent action among those arrived by environment step ``t``."""
+        still_in_flight = []
+        for arrival, sent, action in self._actions_in_flight:
+            if arrival > t:
+                still_in_flight.append((arrival, sent, action))
+            elif sent > self._applied[0]:
+                self._applied = (sent, action)
+        self._actions_in_flight = still_in_flight
+
+    def _deliver_observations(self, t: int) -> None:
+        """Hold the newest produced observation among those arrived by agent step ``t``."""
+        still_in_flight = []
+        for arrival, packet in self._observations_in_flight:
+            if arrival > t:
+                still_in_flight.append((arrival, packet))
+            elif self._received is None or packet.produced > self._received.produced:
+                self._received = packet
+        self._observations_in_flight = still_in_flight

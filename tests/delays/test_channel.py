@@ -1,0 +1,172 @@
+"""The channel's contract, on a counter environment (observation = its step index)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pmdc.delays import ConstantDelay, RandomDelay
+from tests.delays.counter_env import CounterEnv
+
+LENGTH = 30
+
+
+def run(channel: RandomDelay, seed: int, max_steps: int = 200) -> list[tuple]:
+    """Send actions 100, 101, ... until the agent's episode ends; return what came back."""
+    channel.reset(seed=seed)
+    steps = []
+    for t in range(max_steps):
+        obs, reward, terminated, truncated, info = channel.step(np.array([100.0 + t]))
+        steps.append((obs[0], reward, terminated, truncated, info))
+        if terminated or truncated:
+            break
+    return steps
+
+
+@settings(max_examples=60, deadline=None)
+@given(action_delay=st.integers(0, 8), observation_delay=st.integers(0, 8))
+def test_constant_delays_shift_both_streams(action_delay: int, observation_delay: int) -> None:
+    env = CounterEnv(LENGTH)
+    channel = RandomDelay(env, action_delay, observation_delay, initial_action=np.array([-1.0]))
+    steps = run(channel, seed=0)
+    received = [obs for obs, *_ in steps]
+    # Agent step t receives what environment step t - d produced: the counter t - d + 1.
+    assert received == [float(max(t - observation_delay + 1, 0)) for t in range(len(steps))]
+    # Environment step j applies the action sent at j - k, the initial action before that.
+    expected = [-1.0 if j < action_delay else 100.0 + j - action_delay for j in range(LENGTH)]
+    assert env.applied == expected
+    # The agent's episode ends when the final observation arrives.
+    assert len(steps) == LENGTH + observation_delay
+    assert steps[-1][3] and not any(truncated for *_, truncated, _ in steps[:-1])
+    assert steps[-1][4]["environment_steps"] == LENGTH
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    action_range=st.tuples(st.integers(0, 6), st.integers(0, 6)).map(sorted),
+    observation_range=st.tuples(st.integers(0, 6), st.integers(0, 6)).map(sorted),
+    seed=st.integers(0, 2**16),
+)
+def test_random_delays_respect_their_ranges(
+    action_range: list[int], observation_range: list[int], seed: int
+) -> None:
+    env = CounterEnv(LENGTH)
+    channel = RandomDelay(env, tuple(action_range), tuple(observation_range))
+    steps = run(channel, seed=seed)
+    (a_min, a_max), (o_min, o_max) = action_range, observation_range
+    received = [obs for obs, *_ in steps]
+    assert received == sorted(received)  # never back in time
+    for t, (obs, _, _, _, info) in enumerate(steps):
+        age = info["observation_age"]
+        assert age == t + 1 - obs  # the counter tells when it was produced
+        assert age <= o_max
+        assert obs == 0.0 or age >= o_min
+    for j, applied in enumerate(env.applied):
+        age = steps[j][4]["action_age"]
+        if applied == 0.0:  # the initial action, "sent" just before the episode
+            assert j < a_max and age == j + 1
+            continue
+        sent = applied - 100.0
+        assert age == j - sent
+        assert a_min <= age <= a_max  # no action before it could arrive, none held too long
+    assert all(info["action_age"] == -1 for *_, info in steps[LENGTH:])
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**16), loss=st.floats(0.0, 0.9))
+def test_rewards_add_up_to_the_environments_even_with_loss(seed: int, loss: float) -> None:
+    channel = RandomDelay(
+        CounterEnv(LENGTH), (0, 3), (1, 5), action_loss=loss, observation_loss=loss
+    )
+    steps = run(channel, seed=seed)
+    assert sum(reward for _, reward, *_ in steps) == sum(range(LENGTH))
+    assert steps[-1][3]  # the final packet is never lost
+
+
+def test_lost_packets_never_arrive() -> None:
+    env = CounterEnv(LENGTH)
+    steps = run(RandomDelay(env, 0, 0, action_loss=0.5, observation_loss=0.5), seed=3)
+    received = [obs for obs, *_ in steps]
+    assert env.applied != [100.0 + j for j in range(LENGTH)]  # some actions lost: older applied
+    assert set(env.applied) <= {0.0} | {100.0 + j for j in range(LENGTH)}
+    assert len(set(received)) < LENGTH  # some observations skipped
+    assert received[-1] == LENGTH
+
+
+def test_reset_clears_every_queue_and_the_same_seed_repeats() -> None:
+    channel = RandomDelay(CounterEnv(LENGTH), (2, 6), (1, 5))
+    first = run(channel, seed=11)
+    channel.reset(seed=5)
+    for t in range(7):  # leave packets in flight in both directions
+        channel.step(np.array([500.0 + t]))
+    again = run(channel, seed=11)
+    assert [s[:4] for s in first] == [s[:4] for s in again]
+    assert 500.0 not in channel.env.unwrapped.applied
+
+
+def test_zero_delay_is_the_bare_environment() -> None:
+    env, bare = CounterEnv(LENGTH), CounterEnv(LENGTH)
+    channel = RandomDelay(env)
+    channel.reset(seed=0)
+    bare.reset(seed=0)
+    for t in range(LENGTH):
+        action = np.array([float(t)])
+        got, expected = channel.step(action), bare.step(action)
+        assert got[:4] == (expected[0], expected[1], expected[2], expected[3])
+        assert got[4]["observation_age"] == 0 and got[4]["action_age"] == 0
+
+
+def test_the_first_reset_uses_the_constructor_seed() -> None:
+    first = run(RandomDelay(CounterEnv(LENGTH), (0, 4), (0, 4), seed=9), seed=9)
+    channel = RandomDelay(CounterEnv(LENGTH), (0, 4), (0, 4), seed=9)
+    channel.reset()
+    second = [channel.step(np.array([100.0 + t])) for t in range(len(first))]
+    assert [s[0] for s in first] == [s[0][0] for s in second]
+
+
+def test_milliseconds_use_the_control_period() -> None:
+    channel = RandomDelay(CounterEnv(), "80ms", ("40ms", "200ms"))
+    assert repr(channel.action_delay) == "ConstantDelay(2)"
+    assert repr(channel.observation_delay) == "UniformDelay(1, 5)"
+    assert channel.max_total_delay == 7 and channel.stochastic_range == 4
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({"action_delay": -1}, ValueError, "action_delay must be >= 0 steps, got -1"),
+        (
+            {"observation_delay": (5, 2)},
+            ValueError,
+            r"observation_delay range must have min <= max",
+        ),
+        ({"observation_delay": ()}, ValueError, r"range must be a \(min, max\) pair"),
+        ({"action_delay": "50ms"}, ValueError, "whole number of 40 ms control periods"),
+        ({"action_delay": "-40ms"}, ValueError, "steps or milliseconds like '80ms'"),
+        ({"action_delay": 1.5}, TypeError, "action_delay must be an int"),
+        ({"action_loss": 1.0}, ValueError, r"action_loss must be a probability in \[0, 1\)"),
+        ({"observation_loss": -0.1}, ValueError, "observation_loss must be a probability"),
+        ({"initial_action": np.array([1e9])}, ValueError, "initial_action must lie in"),
+    ],
+)
+def test_bad_arguments_are_rejected(kwargs: dict, error: type, message: str) -> None:
+    with pytest.raises(error, match=message):
+        RandomDelay(CounterEnv(), **kwargs)
+
+
+def test_bad_actions_are_rejected_when_sent() -> None:
+    channel = RandomDelay(CounterEnv(), ConstantDelay(3))
+    channel.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must have shape \(1,\)"):
+        channel.step(np.zeros(2))
+    with pytest.raises(ValueError, match="action must be finite"):
+        channel.step(np.array([np.nan]))
+    with pytest.raises(RuntimeError, match="call reset"):
+        RandomDelay(CounterEnv()).step(np.zeros(1))
+
+
+def test_milliseconds_need_a_control_period() -> None:
+    env = CounterEnv()
+    del env.control_period_ms
+    with pytest.raises(ValueError, match="needs the control period"):
+        RandomDelay(env, "80ms")

@@ -1,0 +1,77 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pmdc
+from pmdc.delays import PRESETS, RandomDelay, get_preset
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def test_presets_are_the_papers_in_steps() -> None:
+    assert {name: (p.action_delay, p.observation_delay) for name, p in PRESETS.items()} == {
+        "none": (0, (0, 0)),
+        "paper-90-130": (8, (1, 5)),
+        "paper-170-210": (16, (1, 5)),
+        "paper-250-290": (24, (1, 5)),
+    }
+    assert get_preset("paper-250-290").describe(40) == (
+        "paper-250-290: action 24 + observation 1-5 steps = 1000-1160 ms at 40 ms/step "
+        "(paper label 250-290 ms at 10 ms/step)"
+    )
+
+
+@pytest.mark.parametrize(("method", "size"), [("sac", 12), ("asac", 12 + 2 * 29)])
+def test_make_env_builds_the_view_of_each_method(method: str, size: int) -> None:
+    env = pmdc.make_env(POINT_MASS, delay="paper-250-290", method=method, seed=0)
+    assert env.observation_space.shape == (size,)
+    channel = env if isinstance(env, RandomDelay) else env.env
+    assert isinstance(channel, RandomDelay)
+    assert repr(channel.action_delay) == "ConstantDelay(24)"
+
+
+def test_make_env_is_seeded() -> None:
+    def episode() -> list[float]:
+        env = pmdc.make_env(POINT_MASS, delay="paper-90-130", seed=4)
+        env.reset()
+        return [env.step(env.action_space.sample())[1] for _ in range(30)]
+
+    assert episode() == episode()
+
+
+def test_make_env_passes_environment_arguments() -> None:
+    env = pmdc.make_env(POINT_MASS, control_period_ms=20, local_velocity=False)
+    assert env.unwrapped.control_period_ms == 20 and env.observation_space.shape == (9,)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"method": "ppo"}, "method must be one of"),
+        ({"delay": "paper-1-2"}, "delay must be one of"),
+        ({"env_id": "NoSuchEnv-v9"}, "is not a registered environment"),
+    ],
+)
+def test_make_env_rejects_bad_input(kwargs: dict, message: str) -> None:
+    arguments = {"env_id": POINT_MASS, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        pmdc.make_env(arguments.pop("env_id"), **arguments)
+
+
+def make_thunk(seed: int):  # type: ignore[no-untyped-def]
+    return lambda: pmdc.make_env(POINT_MASS, delay="paper-90-130", method="asac", seed=seed)
+
+
+@pytest.mark.parametrize("vector_class", [gym.vector.SyncVectorEnv, gym.vector.AsyncVectorEnv])
+def test_the_channel_runs_in_vector_environments(vector_class: type) -> None:
+    envs = vector_class([make_thunk(seed) for seed in range(2)])
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, 12 + 2 * 13)
+    ends = 0
+    for _ in range(60):  # past the end of the first episodes (50 + up to 5 steps)
+        obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample())
+        ends += int(np.sum(terminated | truncated))
+        assert np.all(np.isfinite(obs)) and np.all(rewards <= 0.0)
+    assert ends == 2
+    assert "observation_age" in infos
+    envs.close()
