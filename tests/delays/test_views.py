@@ -29,10 +29,14 @@ def test_view_sizes_follow_the_delay() -> None:
 
 @pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version")
 @pytest.mark.parametrize("env_id", pmdc.ENV_IDS)
-@pytest.mark.parametrize("method", pmdc.METHODS)
+@pytest.mark.parametrize("method", [*pmdc.METHODS, "stochastic"])
 @pytest.mark.parametrize("delay", ["none", "paper-250-290"])
 def test_check_env_passes_on_every_view(env_id: str, method: str, delay: str) -> None:
-    env = pmdc.make_env(env_id, delay=delay, method=method, seed=0)
+    if method == "stochastic":
+        env = stochastic_view(pmdc.make_env(env_id, delay=delay, seed=0))
+        assert env.observation_space.shape == (12 + 2 * (4 if delay != "none" else 0),)
+    else:
+        env = pmdc.make_env(env_id, delay=delay, method=method, seed=0)
     check_env(env, skip_render_check=True)
     env.close()
 
