@@ -8,8 +8,9 @@ import gymnasium as gym
 
 from pmdc.delays import DelayPreset, RandomDelay, augmented_view, get_preset
 
-#: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight.
-METHODS = ("sac", "asac")
+#: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight,
+#: ``pmdc`` and ``pmdc-absp`` see the predicted state and the actions of the stochastic range.
+METHODS = ("sac", "asac", "pmdc", "pmdc-absp")
 
 
 def make_env(
@@ -18,6 +19,7 @@ def make_env(
     delay: str | DelayPreset = "none",
     method: str = "sac",
     seed: int | None = None,
+    pmdc_kwargs: dict[str, Any] | None = None,
     **env_kwargs: Any,
 ) -> gym.Env[Any, Any]:
     """Build ``env_id`` behind the delay channel, seen through ``method``'s view.
@@ -26,8 +28,11 @@ def make_env(
         env_id: a registered environment, for instance ``"pmdc/LocalRemotePush-v0"``.
         delay: a preset name (``none``, ``paper-90-130``, ``paper-170-210``, ``paper-250-290``)
             or a :class:`~pmdc.delays.DelayPreset`.
-        method: ``"sac"`` (the unseen view) or ``"asac"`` (the augmented view).
-        seed: seeds the first ``reset()`` (environment and channel) and the action space.
+        method: ``"sac"`` (the unseen view), ``"asac"`` (the augmented view), ``"pmdc"`` (SBSP
+            prediction) or ``"pmdc-absp"`` (ABSP prediction).
+        seed: seeds the first ``reset()`` (environment and channel), the action space and the
+            dynamics ensemble of the PMDC methods.
+        pmdc_kwargs: passed to :class:`~pmdc.wrappers.PredictiveDelayCorrection` (PMDC methods).
         **env_kwargs: passed to ``gymnasium.make``.
 
     Raises:
@@ -53,7 +58,18 @@ def make_env(
         preset.observation_delay,
         seed=seed,
     )
-    env: gym.Env[Any, Any] = channel if method == "sac" else augmented_view(channel)
+    env: gym.Env[Any, Any]
+    if method == "sac":
+        env = channel
+    elif method == "asac":
+        env = augmented_view(channel)
+    else:
+        # Imported here so that `import pmdc` (and the point-mass twin) does not load PyTorch.
+        from pmdc.wrappers import PredictiveDelayCorrection
+
+        predictor = "sbsp" if method == "pmdc" else "absp"
+        kwargs = {"seed": seed or 0, **(pmdc_kwargs or {})}
+        env = PredictiveDelayCorrection(channel, predictor, **kwargs)
     if seed is not None:
         env.action_space.seed(seed)
     return env

@@ -170,3 +170,16 @@ def test_milliseconds_need_a_control_period() -> None:
     del env.control_period_ms
     with pytest.raises(ValueError, match="needs the control period"):
         RandomDelay(env, "80ms")
+
+
+def test_every_packet_arrives_once_in_the_arrivals() -> None:
+    channel = RandomDelay(CounterEnv(LENGTH), 2, (0, 6))
+    steps = run(channel, seed=4)
+    times = sorted(time for *_, info in steps for time, _ in info["arrivals"])
+    assert len(times) == len(set(times)) and set(times) <= set(range(1, LENGTH + 1))
+    # Overtaken packets are included; only those still in flight when the final packet ends
+    # the episode (within its last 6 steps) never arrive.
+    assert set(range(1, LENGTH - 6)) <= set(times) and LENGTH in times
+    for *_, info in steps:
+        for time, observation in info["arrivals"]:
+            assert observation[0] == time  # the counter's state at that time

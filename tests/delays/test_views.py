@@ -36,7 +36,9 @@ def test_check_env_passes_on_every_view(env_id: str, method: str, delay: str) ->
         env = stochastic_view(pmdc.make_env(env_id, delay=delay, seed=0))
         assert env.observation_space.shape == (12 + 2 * (4 if delay != "none" else 0),)
     else:
-        env = pmdc.make_env(env_id, delay=delay, method=method, seed=0)
+        # A learning PMDC model changes between resets; check_env needs a frozen one.
+        frozen = {"learn": False} if method.startswith("pmdc") else None
+        env = pmdc.make_env(env_id, delay=delay, method=method, seed=0, pmdc_kwargs=frozen)
     check_env(env, skip_render_check=True)
     env.close()
 

@@ -29,6 +29,9 @@ Time is counted in agent steps. Agent step ``t`` sends action ``a_t`` and runs e
   initial action counts as sent just before the episode), -1 when no environment step ran;
 * ``applied_action``: that action;
 * ``environment_steps``: environment steps run so far this episode;
+* ``arrivals``: every observation that arrived this step, overtaken ones included, as
+  ``(time, observation)`` pairs, ``time`` being the environment steps behind the observed state
+  (a learner of the dynamics may use them all, while the agent holds only the newest);
 * ``environment_info``: the ``info`` of the environment step run this step (absent when none
   ran), for logging and evaluation only: an agent reading it would see through the delay.
 """
@@ -220,7 +223,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 "environment_info": info,
             }
         previous = self._received
-        self._deliver_observations(t)
+        arrivals = self._deliver_observations(t)
         received = self._received
         self._step += 1
         reward = received.cumulative_reward - previous.cumulative_reward
@@ -229,6 +232,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             **extra,
             "observation_age": t - received.produced,
             "environment_steps": self._environment_steps,
+            "arrivals": arrivals,
         }
         # A held packet may be returned again: hand out copies (Gymnasium's checker insists).
         observation = _fresh(received.observation)
@@ -253,12 +257,18 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 self._applied = (sent, action)
         self._actions_in_flight = still_in_flight
 
-    def _deliver_observations(self, t: int) -> None:
-        """Hold the newest produced observation among those arrived by agent step ``t``."""
-        still_in_flight = []
+    def _deliver_observations(self, t: int) -> list[tuple[int, Any]]:
+        """Hold the newest produced observation among those arrived by agent step ``t``.
+
+        Returns every packet that arrived, as ``(time of its state, observation)`` in time order.
+        """
+        still_in_flight, arrived = [], []
         for arrival, packet in self._observations_in_flight:
             if arrival > t:
                 still_in_flight.append((arrival, packet))
-            elif self._received is None or packet.produced > self._received.produced:
+                continue
+            arrived.append((packet.produced + 1, _fresh(packet.observation)))
+            if self._received is None or packet.produced > self._received.produced:
                 self._received = packet
         self._observations_in_flight = still_in_flight
+        return sorted(arrived, key=lambda item: item[0])

@@ -184,6 +184,25 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         truncated = self._steps >= self.episode_steps  # the paper's fixed 50-step episodes
         return self._observation(), -info["tracking_error"], False, truncated, info
 
+    @staticmethod
+    def reward_from_observation(observation: np.ndarray) -> float:
+        """Eq. 5 computed from an observation: ``-||x_R - x_L||`` (the local part as received)."""
+        return -float(np.linalg.norm(observation[0:3] - observation[6:9]))
+
+    @staticmethod
+    def model_features(observation: np.ndarray) -> np.ndarray:
+        """Inputs for a learned dynamics model: the observation, the tracking error and its rate.
+
+        The remote arm moves by the PD's response to ``e = x_L - x_R``, a small difference of two
+        large positions that a network finds hard to form from normalised absolute positions
+        (``benchmarks/dynamics_choices.py`` measures the difference).
+        """
+        error = observation[6:9] - observation[0:3]
+        parts = [observation, error]
+        if len(observation) >= 12:
+            parts.append(observation[9:12] - observation[3:6])
+        return np.concatenate(parts)
+
     def _observation(self) -> np.ndarray:
         """Eq. 4 for the remote agent, the local part as received at the remote site."""
         remote_position, remote_velocity = self._arm_state("remote")

@@ -1,0 +1,256 @@
+"""The ensemble dynamics model of the paper's Section "Ensemble Learning", trained online.
+
+``m`` feed-forward networks with different initial weights predict the next state from the
+state and the applied action; the prediction is their mean (Algorithm 1, line 8) and their
+spread is the ensemble variance of the paper's Fig. 2. All members are evaluated and trained in
+one batched tensor operation (``torch.baddbmm`` over a leading member axis), never a Python loop
+over models. Each member draws its own minibatch, so the members also see different data.
+
+Choices, measured by ``benchmarks/dynamics_choices.py``: the networks predict the state
+*difference* ``s' - s`` and see inputs normalised by the running mean and standard deviation of
+the transitions in their buffer; their targets are normalised the same way, so the Huber loss's
+``delta`` is in standard deviations.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional
+
+#: Floor on the normalisers' standard deviation, in the state's units (m, m/s).
+MIN_STD = 1e-4
+
+
+@dataclass(frozen=True, kw_only=True)
+class DynamicsConfig:
+    """Hyper-parameters of the ensemble; defaults are the paper's public code where it states them.
+
+    Attributes:
+        members: number of networks ``m`` (paper: 5).
+        hidden: hidden layer widths (public code: two of 128).
+        learning_rate: Adam's learning rate (public code: 5e-5).
+        batch_size: transitions per member per gradient step (public code: 256).
+        buffer_size: transitions kept (public code: 10,000).
+        learning_starts: transitions before the first gradient step (public code: 1,000).
+        huber_delta: the threshold ``delta`` of eq. 7, in standard deviations of the target.
+        predict_difference: predict ``s' - s`` rather than ``s'``.
+        normalize: normalise inputs and targets by the buffer's running statistics.
+    """
+
+    members: int = 5
+    hidden: tuple[int, ...] = (128, 128)
+    learning_rate: float = 5e-5
+    batch_size: int = 256
+    buffer_size: int = 10_000
+    learning_starts: int = 1_000
+    huber_delta: float = 1.0
+    predict_difference: bool = True
+    normalize: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("members", "batch_size", "buffer_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if not self.learning_rate > 0 or not self.huber_delta > 0:
+            raise ValueError(
+                "learning_rate and huber_delta must be > 0, "
+                f"got {self.learning_rate} and {self.huber_delta}"
+            )
+
+
+def huber_loss(prediction: torch.Tensor, target: torch.Tensor, delta: float) -> torch.Tensor:
+    """Eq. 7, averaged: ``0.5 x^2`` where ``|x| < delta``, else ``delta (|x| - delta / 2)``."""
+    return functional.huber_loss(prediction, target, delta=delta)
+
+
+class BatchedMLP(nn.Module):
+    """``members`` independent MLPs with ReLU, evaluated together on ``(members, batch, in)``.
+
+    Each member is initialised like ``torch.nn.Linear`` (uniform in ``+-1/sqrt(fan_in)``), from
+    its own draws, so the members start from different weights.
+    """
+
+    def __init__(self, members: int, sizes: list[int], generator: torch.Generator) -> None:
+        super().__init__()
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in itertools.pairwise(sizes):
+            bound = 1.0 / np.sqrt(fan_in)
+            shape = (members, fan_in, fan_out)
+            weight = (torch.rand(shape, generator=generator) * 2.0 - 1.0) * bound
+            bias = (torch.rand((members, 1, fan_out), generator=generator) * 2.0 - 1.0) * bound
+            self.weights.append(nn.Parameter(weight))
+            self.biases.append(nn.Parameter(bias))
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        """``(members, batch, in) -> (members, batch, out)``."""
+        x = inputs
+        last = len(self.weights) - 1
+        for index, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = torch.baddbmm(bias, x, weight)
+            if index < last:
+                x = torch.relu(x)
+        return x
+
+
+class _RunningMoments:
+    """Exact mean and standard deviation of the rows currently in a ring buffer."""
+
+    def __init__(self, size: int) -> None:
+        self.total = np.zeros(size)
+        self.squares = np.zeros(size)
+        self.count = 0
+
+    def add(self, row: np.ndarray, removed: np.ndarray | None) -> None:
+        self.total += row
+        self.squares += row * row
+        self.count += 1
+        if removed is not None:
+            self.total -= removed
+            self.squares -= removed * removed
+            self.count -= 1
+
+    def mean_std(self) -> tuple[np.ndarray, np.ndarray]:
+        mean = self.total / max(self.count, 1)
+        variance = np.maximum(self.squares / max(self.count, 1) - mean * mean, 0.0)
+        return mean, np.maximum(np.sqrt(variance), MIN_STD)
+
+
+class EnsembleDynamics:
+    """An ensemble of MLP dynamics models with its transition buffer, trained online.
+
+    Args:
+        state_dim: size of the state.
+        action_dim: size of the applied action.
+        config: hyper-parameters.
+        seed: seeds the initial weights and the minibatch draws.
+        state_features: maps a state to the networks' input features (the action is appended);
+            the state itself by default. The local-remote systems add the tracking error and its
+            rate, the PD controller's input (``LocalRemoteEnv.model_features``).
+
+    Attributes:
+        last_variance: the members' variance of the latest prediction, averaged over the state's
+            dimensions (in the state's units squared).
+        gradient_steps: gradient steps taken so far.
+
+    Example:
+        >>> import numpy as np
+        >>> model = EnsembleDynamics(3, 1, DynamicsConfig(learning_starts=10), seed=0)
+        >>> for _ in range(20):
+        ...     model.add(np.zeros(3), np.ones(1), np.ones(3))
+        >>> model.train_step() is not None
+        True
+        >>> model(np.zeros(3), np.ones(1)).shape
+        (3,)
+    """
+
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        config: DynamicsConfig | None = None,
+        seed: int = 0,
+        state_features: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
+        self.config = config or DynamicsConfig()
+        self.state_dim, self.action_dim = state_dim, action_dim
+        self.state_features = state_features or (lambda state: state)
+        input_dim = len(self.state_features(np.zeros(state_dim))) + action_dim
+        self._generator = torch.Generator().manual_seed(seed)
+        sizes = [input_dim, *self.config.hidden, state_dim]
+        self.network = BatchedMLP(self.config.members, sizes, self._generator)
+        self.optimizer = torch.optim.Adam(self.network.parameters(), lr=self.config.learning_rate)
+        capacity = self.config.buffer_size
+        self._inputs = torch.zeros((capacity, input_dim))
+        self._targets = torch.zeros((capacity, state_dim))
+        self._size = self._next = 0
+        self._input_moments = _RunningMoments(input_dim)
+        self._target_moments = _RunningMoments(state_dim)
+        self.last_variance = float("nan")
+        self.gradient_steps = 0
+        self._normalisers_cache: tuple[torch.Tensor, ...] | None = None
+
+    def __len__(self) -> int:
+        return self._size
+
+    def add(self, state: np.ndarray, action: np.ndarray, next_state: np.ndarray) -> None:
+        """Store one observed transition ``(s, u, s')``, replacing the oldest when full."""
+        row = np.concatenate([self.state_features(state), action]).astype(np.float64)
+        target = np.asarray(next_state, dtype=np.float64)
+        if self.config.predict_difference:
+            target = target - state
+        if not (np.all(np.isfinite(row)) and np.all(np.isfinite(target))):
+            raise ValueError("a transition must be finite, got NaN or infinite values")
+        full = self._size == len(self._inputs)
+        self._input_moments.add(row, self._inputs[self._next].double().numpy() if full else None)
+        self._target_moments.add(
+            target, self._targets[self._next].double().numpy() if full else None
+        )
+        self._inputs[self._next] = torch.from_numpy(row)
+        self._targets[self._next] = torch.from_numpy(target)
+        self._next = (self._next + 1) % len(self._inputs)
+        self._size = min(self._size + 1, len(self._inputs))
+        self._normalisers_cache = None
+
+    def _normalisers(self) -> tuple[torch.Tensor, ...]:
+        """Input mean and std, target mean and std (cached until the buffer changes)."""
+        if self._normalisers_cache is not None:
+            return self._normalisers_cache
+        if self.config.normalize and self._size > 0:
+            in_mean, in_std = self._input_moments.mean_std()
+            out_mean, out_std = self._target_moments.mean_std()
+        else:
+            in_mean, in_std = np.zeros(self._inputs.shape[1]), np.ones(self._inputs.shape[1])
+            out_mean, out_std = np.zeros(self.state_dim), np.ones(self.state_dim)
+        self._normalisers_cache = tuple(
+            torch.as_tensor(array, dtype=torch.float32)
+            for array in (in_mean, in_std, out_mean, out_std)
+        )
+        return self._normalisers_cache
+
+    def train_step(self) -> float | None:
+        """One gradient step on every member (each on its own minibatch); its Huber loss.
+
+        Returns ``None`` until the buffer holds ``learning_starts`` transitions.
+        """
+        if self._size < max(self.config.learning_starts, 1):
+            return None
+        members, batch = self.config.members, self.config.batch_size
+        index = torch.randint(self._size, (members, batch), generator=self._generator)
+        inputs, targets = self._inputs[index], self._targets[index]
+        in_mean, in_std, out_mean, out_std = self._normalisers()
+        prediction = self.network((inputs - in_mean) / in_std)
+        loss = huber_loss(prediction, (targets - out_mean) / out_std, self.config.huber_delta)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        self.optimizer.step()
+        self.gradient_steps += 1
+        return float(loss.item())
+
+    @torch.no_grad()
+    def predict_members(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """Every member's next-state prediction, ``(members, state_dim)``."""
+        row = torch.as_tensor(
+            np.concatenate([self.state_features(state), action]), dtype=torch.float32
+        )
+        in_mean, in_std, out_mean, out_std = self._normalisers()
+        normalised = ((row - in_mean) / in_std).expand(self.config.members, 1, -1)
+        output = self.network(normalised)[:, 0, :] * out_std + out_mean
+        predictions = output.double().numpy()
+        if self.config.predict_difference:
+            predictions = predictions + state
+        return predictions
+
+    def __call__(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """The ensemble's prediction: the members' mean (Algorithm 1, line 8)."""
+        predictions = self.predict_members(state, action)
+        self.last_variance = float(predictions.var(axis=0).mean())
+        return predictions.mean(axis=0)

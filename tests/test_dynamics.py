@@ -1,0 +1,99 @@
+import numpy as np
+import pytest
+import torch
+
+import pmdc
+from pmdc.dynamics import BatchedMLP, DynamicsConfig, EnsembleDynamics, huber_loss
+from pmdc.envs.base import LocalRemoteEnv
+
+
+def test_huber_loss_matches_equation_7_by_hand() -> None:
+    prediction = torch.tensor([0.5, 2.0, -3.0])
+    target = torch.zeros(3)
+    # 0.5 * 0.5^2 = 0.125; delta = 1: 1 * (2 - 0.5) = 1.5 and 1 * (3 - 0.5) = 2.5
+    expected = (0.125 + 1.5 + 2.5) / 3
+    assert huber_loss(prediction, target, delta=1.0).item() == pytest.approx(expected)
+    # delta = 2.5: 0.125, 0.5 * 2^2 = 2, 2.5 * (3 - 1.25) = 4.375
+    expected = (0.125 + 2 + 4.375) / 3
+    assert huber_loss(prediction, target, delta=2.5).item() == pytest.approx(expected)
+
+
+def test_the_batched_ensemble_equals_separate_networks() -> None:
+    network = BatchedMLP(5, [4, 8, 3], torch.Generator().manual_seed(0))
+    inputs = torch.randn(5, 7, 4)
+    batched = network(inputs)
+    for member in range(5):
+        hidden = torch.relu(inputs[member] @ network.weights[0][member] + network.biases[0][member])
+        alone = hidden @ network.weights[1][member] + network.biases[1][member]
+        torch.testing.assert_close(batched[member], alone)
+    # Different initial weights: the members disagree before any training.
+    assert batched.std(dim=0).mean() > 1e-3
+
+
+def point_mass_transitions(episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    env = pmdc.make_env("pmdc/LocalRemotePointMass-v0")
+    rng = np.random.default_rng(seed)
+    states, actions, next_states = [], [], []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        for _ in range(50):
+            action = rng.uniform(-1, 1, 2)
+            next_obs, *_ = env.step(action)
+            states.append(obs)
+            actions.append(action)
+            next_states.append(next_obs)
+            obs = next_obs
+    return np.array(states), np.array(actions), np.array(next_states)
+
+
+def held_out_error(model: EnsembleDynamics, data: tuple) -> float:
+    states, actions, next_states = data
+    predictions = np.array([model(s, a) for s, a in zip(states, actions, strict=True)])
+    return float(np.mean(np.linalg.norm(predictions[:, :3] - next_states[:, :3], axis=1)))
+
+
+def test_training_reduces_held_out_prediction_error_on_the_point_mass() -> None:
+    train, test = point_mass_transitions(40, seed=0), point_mass_transitions(8, seed=1000)
+    config = DynamicsConfig(learning_rate=1e-3, learning_starts=256, hidden=(64, 64))
+    features = LocalRemoteEnv.model_features
+    model = EnsembleDynamics(12, 2, config, seed=0, state_features=features)
+    for transition in zip(*train, strict=True):
+        model.add(*transition)
+    before = held_out_error(model, test)
+    for _ in range(600):
+        model.train_step()
+    after = held_out_error(model, test)
+    # The reference: "nothing moves" (s' = s), what a model that learnt nothing would beat.
+    standing_still = float(np.mean(np.linalg.norm(test[2][:, :3] - test[0][:, :3], axis=1)))
+    # Threshold: the remote arm's next position to within a quarter of how far it moves in the
+    # step (measured: about 0.15 after these 600 steps, 0.11 after 3,000).
+    assert after < 0.25 * standing_still
+    assert after < 0.2 * before
+    assert model.gradient_steps == 600
+    assert model.last_variance >= 0.0
+
+
+def test_the_buffer_keeps_the_newest_transitions_and_exact_moments() -> None:
+    model = EnsembleDynamics(1, 1, DynamicsConfig(buffer_size=3, learning_starts=1), seed=0)
+    for value in range(5):
+        model.add(np.array([float(value)]), np.zeros(1), np.array([value + 1.0]))
+    assert len(model) == 3
+    mean, std = model._input_moments.mean_std()
+    np.testing.assert_allclose(mean, [3.0, 0.0], atol=1e-9)  # rows 2, 3, 4
+    np.testing.assert_allclose(std[0], np.std([2.0, 3.0, 4.0]), atol=1e-6)
+
+
+def test_bad_transitions_and_configs_are_rejected() -> None:
+    model = EnsembleDynamics(2, 1, seed=0)
+    with pytest.raises(ValueError, match="a transition must be finite"):
+        model.add(np.array([np.nan, 0.0]), np.zeros(1), np.zeros(2))
+    with pytest.raises(ValueError, match="members must be >= 1"):
+        DynamicsConfig(members=0)
+    with pytest.raises(ValueError, match="learning_rate and huber_delta must be > 0"):
+        DynamicsConfig(huber_delta=0.0)
+
+
+def test_no_training_before_learning_starts() -> None:
+    model = EnsembleDynamics(2, 1, DynamicsConfig(learning_starts=10), seed=0)
+    model.add(np.zeros(2), np.zeros(1), np.zeros(2))
+    assert model.train_step() is None and model.gradient_steps == 0
