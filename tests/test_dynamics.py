@@ -97,3 +97,29 @@ def test_no_training_before_learning_starts() -> None:
     model = EnsembleDynamics(2, 1, DynamicsConfig(learning_starts=10), seed=0)
     model.add(np.zeros(2), np.zeros(1), np.zeros(2))
     assert model.train_step() is None and model.gradient_steps == 0
+
+
+def test_the_numpy_prediction_path_equals_the_torch_network() -> None:
+    model = EnsembleDynamics(12, 2, seed=3, state_features=LocalRemoteEnv.model_features)
+    states, actions, next_states = point_mass_transitions(2, seed=0)
+    for transition in zip(states, actions, next_states, strict=True):
+        model.add(*transition)
+    state, action = states[5], actions[5]
+    in_mean, in_std, out_mean, out_std = model._normalisers()
+    row = torch.as_tensor(
+        np.concatenate([model.state_features(state), action]), dtype=torch.float32
+    )
+    with torch.no_grad():
+        output = model.network(((row - in_mean) / in_std).expand(5, 1, -1))[:, 0]
+    expected = (output * out_std + out_mean).double().numpy() + state
+    np.testing.assert_allclose(model.predict_members(state, action), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_predictions_follow_the_trained_parameters() -> None:
+    model = EnsembleDynamics(2, 1, DynamicsConfig(learning_starts=8, learning_rate=1e-2), seed=0)
+    for value in range(16):
+        model.add(np.full(2, value / 16), np.ones(1), np.full(2, value / 16 + 0.5))
+    before = model(np.zeros(2), np.ones(1))
+    for _ in range(5):
+        model.train_step()
+    assert not np.allclose(model(np.zeros(2), np.ones(1)), before)

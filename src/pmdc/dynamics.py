@@ -177,6 +177,11 @@ class EnsembleDynamics:
         self.last_variance = float("nan")
         self.gradient_steps = 0
         self._normalisers_cache: tuple[torch.Tensor, ...] | None = None
+        # NumPy views of the parameters (the optimiser updates them in place), for prediction.
+        self._layers = [
+            (weight.detach().numpy(), bias.detach().numpy())
+            for weight, bias in zip(self.network.weights, self.network.biases, strict=True)
+        ]
 
     def __len__(self) -> int:
         return self._size
@@ -235,16 +240,22 @@ class EnsembleDynamics:
         self.gradient_steps += 1
         return float(loss.item())
 
-    @torch.no_grad()
     def predict_members(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """Every member's next-state prediction, ``(members, state_dim)``."""
-        row = torch.as_tensor(
-            np.concatenate([self.state_features(state), action]), dtype=torch.float32
-        )
-        in_mean, in_std, out_mean, out_std = self._normalisers()
-        normalised = ((row - in_mean) / in_std).expand(self.config.members, 1, -1)
-        output = self.network(normalised)[:, 0, :] * out_std + out_mean
-        predictions = output.double().numpy()
+        """Every member's next-state prediction, ``(members, state_dim)``.
+
+        A single prediction is the per-step hot path of SBSP: it runs in NumPy on views of the
+        networks' parameters, several times faster than PyTorch's per-operation overhead allows
+        for one sample (the result is the same network, ``tests/test_dynamics.py`` checks).
+        """
+        in_mean, in_std, out_mean, out_std = (t.numpy() for t in self._normalisers())
+        row = np.concatenate([self.state_features(state), action])
+        x = ((row - in_mean) / in_std).astype(np.float32)[None, None, :]  # (1, 1, in)
+        last = len(self._layers) - 1
+        for index, (weight, bias) in enumerate(self._layers):
+            x = x @ weight + bias  # (members, 1, out)
+            if index < last:
+                x = np.maximum(x, 0.0)
+        predictions = (x[:, 0, :] * out_std + out_mean).astype(np.float64)
         if self.config.predict_difference:
             predictions = predictions + state
         return predictions
@@ -252,5 +263,6 @@ class EnsembleDynamics:
     def __call__(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The ensemble's prediction: the members' mean (Algorithm 1, line 8)."""
         predictions = self.predict_members(state, action)
-        self.last_variance = float(predictions.var(axis=0).mean())
-        return predictions.mean(axis=0)
+        mean = predictions.mean(axis=0)
+        self.last_variance = float(np.square(predictions - mean).mean())
+        return mean
