@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -25,8 +26,9 @@ def _float_list(text: str) -> list[float]:
         ) from None
 
 
-def _env_kwargs(args: argparse.Namespace) -> dict[str, object]:
-    return {"control_period_ms": args.control_period_ms}
+def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The settings every evaluation of a command shares: delay preset and environment."""
+    return {"delay": args.delay, "env_kwargs": {"control_period_ms": args.control_period_ms}}
 
 
 def _describe(result: TrackingResult) -> str:
@@ -125,8 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.kd,
                 episodes=args.episodes,
                 seed=args.seed,
-                delay=args.delay,
-                env_kwargs=_env_kwargs(args),
+                **_run_settings(args),
             )
             print(PRESETS[args.delay].describe(args.control_period_ms))
             print(_describe(result))
@@ -139,8 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.kd_grid,
                 episodes=args.episodes,
                 seed=args.seed,
-                delay=args.delay,
-                env_kwargs=_env_kwargs(args),
+                **_run_settings(args),
             )
             print(PRESETS[args.delay].describe(args.control_period_ms))
             print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
@@ -153,8 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 best.kd,
                 episodes=args.eval_episodes,
                 seed=HELD_OUT_SEED + args.seed,
-                delay=args.delay,
-                env_kwargs=_env_kwargs(args),
+                **_run_settings(args),
             )
             print(f"best fixed gains on held-out seeds, delay {args.delay}:")
             print("  " + _describe(held_out))
