@@ -3,7 +3,7 @@ import pytest
 import torch
 
 import pmdc
-from pmdc.dynamics import BatchedMLP, DynamicsConfig, EnsembleDynamics, huber_loss
+from pmdc.dynamics import DynamicsConfig, EnsembleDynamics, huber_loss
 from pmdc.envs.base import LocalRemoteEnv
 
 
@@ -16,18 +16,6 @@ def test_huber_loss_matches_equation_7_by_hand() -> None:
     # delta = 2.5: 0.125, 0.5 * 2^2 = 2, 2.5 * (3 - 1.25) = 4.375
     expected = (0.125 + 2 + 4.375) / 3
     assert huber_loss(prediction, target, delta=2.5).item() == pytest.approx(expected)
-
-
-def test_the_batched_ensemble_equals_separate_networks() -> None:
-    network = BatchedMLP(5, [4, 8, 3], torch.Generator().manual_seed(0))
-    inputs = torch.randn(5, 7, 4)
-    batched = network(inputs)
-    for member in range(5):
-        hidden = torch.relu(inputs[member] @ network.weights[0][member] + network.biases[0][member])
-        alone = hidden @ network.weights[1][member] + network.biases[1][member]
-        torch.testing.assert_close(batched[member], alone)
-    # Different initial weights: the members disagree before any training.
-    assert batched.std(dim=0).mean() > 1e-3
 
 
 def point_mass_transitions(episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -201,3 +201,24 @@ def test_alpha_zero_uses_an_observation_of_the_same_step() -> None:
     predictions, _ = run(env, seed=0)
     states = channel.env.unwrapped.states
     np.testing.assert_allclose(predictions, states, atol=1e-12)
+
+
+def test_a_reused_action_array_is_copied() -> None:
+    system = IntegratorEnv()
+    env = pmdc_on(system, exact, 0)
+    env.reset(seed=0)
+    action = np.zeros(2, dtype=np.float32)
+    predictions = []
+    for value in (0.5, -0.5, 0.25, *[0.0] * 10):
+        action[:] = value
+        predictions.append(env.step(action)[0][:2])
+    # Step k predicts the state at time k + 1 + alpha, which the system reaches later.
+    for k in range(len(system.states) - 7):
+        np.testing.assert_allclose(predictions[k], system.states[k + 7], atol=1e-12)
+
+
+def test_alpha_zero_makes_no_model_call_when_the_state_is_observed() -> None:
+    predictor = SBSP(exact, 0, np.zeros(2))
+    predictor.reset(np.zeros(2))
+    assert predictor.step(np.ones(2), np.full(2, 5.0), 1).tolist() == [5.0, 5.0]
+    assert predictor.evaluations == 0

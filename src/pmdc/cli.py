@@ -1,4 +1,4 @@
-"""The ``pmdc`` command line: ``eval`` and ``tune-pd`` (the fixed-gain PD baseline), ``delays``."""
+"""The ``pmdc`` command line: ``train``, ``eval`` and ``tune-pd`` (the fixed PD), ``delays``."""
 
 from __future__ import annotations
 
@@ -12,6 +12,9 @@ import numpy as np
 import pmdc
 from pmdc.baseline import TrackingResult, evaluate_fixed_gains, tune_fixed_gains
 from pmdc.delays import PRESETS
+from pmdc.make import METHODS
+from pmdc.sac import SAC_PRESETS
+from pmdc.train import RunConfig, train
 
 #: Held-out seeds for the evaluation after tuning start here, away from the tuning seeds.
 HELD_OUT_SEED = 10_000
@@ -86,6 +89,36 @@ def build_parser() -> argparse.ArgumentParser:
         help="control period that converts steps to milliseconds (default: %(default)s)",
     )
 
+    train = commands.add_parser("train", help="train SAC, A-SAC, PMDC or PMDC-ABSP into a run dir")
+    train.add_argument("--method", default="pmdc", choices=METHODS, help="(default: %(default)s)")
+    train.add_argument(
+        "--delay",
+        default="paper-250-290",
+        choices=list(PRESETS),
+        help="delay preset (default: %(default)s); `pmdc delays` lists them",
+    )
+    train.add_argument("--steps", type=int, default=80_000, help="agent steps (default: 80000)")
+    train.add_argument("--seed", type=int, default=0, help="the run's seed (default: 0)")
+    train.add_argument("--out", required=True, help="run directory")
+    train.add_argument(
+        "--env",
+        default="pmdc/LocalRemotePush-v0",
+        choices=pmdc.ENV_IDS,
+        help="the local-remote system (default: %(default)s)",
+    )
+    train.add_argument(
+        "--preset", default="paper", choices=list(SAC_PRESETS), help="SAC settings (default: paper)"
+    )
+    train.add_argument("--checkpoint-every", type=int, default=10_000, help="(default: 10000)")
+    train.add_argument("--eval-episodes", type=int, default=10, help="(default: 10)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out")
+    train.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="show a progress bar (default: when stderr is a terminal)",
+    )
+
     tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
     _add_env_arguments(tune)
     tune.add_argument(
@@ -119,6 +152,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "delays":
             for preset in PRESETS.values():
                 print(preset.describe(args.control_period_ms))
+            return 0
+        if args.command == "train":
+            config = RunConfig(
+                method=args.method,
+                delay=args.delay,
+                steps=args.steps,
+                seed=args.seed,
+                env_id=args.env,
+                preset=args.preset,
+                checkpoint_every=args.checkpoint_every,
+                eval_episodes=args.eval_episodes,
+            )
+            summary = train(config, args.out, resume=args.resume, progress=args.progress)
+            print(
+                f"{args.method} under {args.delay}: {summary['steps']} steps in "
+                f"{summary['wall_time']:.0f} s; deterministic evaluation over "
+                f"{summary['eval_episodes']} episodes: reward per step "
+                f"{summary['eval_reward_mean']:.4f} ± {summary['eval_reward_std']:.4f}"
+            )
             return 0
         if args.command == "eval":
             result = evaluate_fixed_gains(

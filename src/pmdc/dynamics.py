@@ -14,14 +14,15 @@ the transitions in their buffer; their targets are normalised the same way, so t
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 from torch.nn import functional
+
+from pmdc.nets import BatchedMLP
 
 #: Floor on the normalisers' standard deviation, in the state's units (m, m/s).
 MIN_STD = 1e-4
@@ -69,36 +70,6 @@ class DynamicsConfig:
 def huber_loss(prediction: torch.Tensor, target: torch.Tensor, delta: float) -> torch.Tensor:
     """Eq. 7, averaged: ``0.5 x^2`` where ``|x| < delta``, else ``delta (|x| - delta / 2)``."""
     return functional.huber_loss(prediction, target, delta=delta)
-
-
-class BatchedMLP(nn.Module):
-    """``members`` independent MLPs with ReLU, evaluated together on ``(members, batch, in)``.
-
-    Each member is initialised like ``torch.nn.Linear`` (uniform in ``+-1/sqrt(fan_in)``), from
-    its own draws, so the members start from different weights.
-    """
-
-    def __init__(self, members: int, sizes: list[int], generator: torch.Generator) -> None:
-        super().__init__()
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        for fan_in, fan_out in itertools.pairwise(sizes):
-            bound = 1.0 / np.sqrt(fan_in)
-            shape = (members, fan_in, fan_out)
-            weight = (torch.rand(shape, generator=generator) * 2.0 - 1.0) * bound
-            bias = (torch.rand((members, 1, fan_out), generator=generator) * 2.0 - 1.0) * bound
-            self.weights.append(nn.Parameter(weight))
-            self.biases.append(nn.Parameter(bias))
-
-    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
-        """``(members, batch, in) -> (members, batch, out)``."""
-        x = inputs
-        last = len(self.weights) - 1
-        for index, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.baddbmm(bias, x, weight)
-            if index < last:
-                x = torch.relu(x)
-        return x
 
 
 class _RunningMoments:
@@ -194,11 +165,14 @@ class EnsembleDynamics:
             target = target - state
         if not (np.all(np.isfinite(row)) and np.all(np.isfinite(target))):
             raise ValueError("a transition must be finite, got NaN or infinite values")
+        # The moments count the float32 values the buffer keeps, so that removing a row later
+        # subtracts exactly what was added (no drift over long runs).
+        row, target = row.astype(np.float32), target.astype(np.float32)
         full = self._size == len(self._inputs)
-        self._input_moments.add(row, self._inputs[self._next].double().numpy() if full else None)
-        self._target_moments.add(
-            target, self._targets[self._next].double().numpy() if full else None
-        )
+        removed_row = self._inputs[self._next].numpy().astype(np.float64) if full else None
+        removed_target = self._targets[self._next].numpy().astype(np.float64) if full else None
+        self._input_moments.add(row.astype(np.float64), removed_row)
+        self._target_moments.add(target.astype(np.float64), removed_target)
         self._inputs[self._next] = torch.from_numpy(row)
         self._targets[self._next] = torch.from_numpy(target)
         self._next = (self._next + 1) % len(self._inputs)
@@ -239,6 +213,38 @@ class EnsembleDynamics:
         self.optimizer.step()
         self.gradient_steps += 1
         return float(loss.item())
+
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, optimiser, buffer, normalisers and generator, for checkpoints."""
+        return {
+            "network": self.network.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "inputs": self._inputs[: self._size].clone(),
+            "targets": self._targets[: self._size].clone(),
+            "next": self._next,
+            "moments": [
+                (moments.total.copy(), moments.squares.copy(), moments.count)
+                for moments in (self._input_moments, self._target_moments)
+            ],
+            "generator": self._generator.get_state(),
+            "gradient_steps": self.gradient_steps,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved (the parameters are updated in place)."""
+        self.network.load_state_dict(state["network"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self._size = len(state["inputs"])
+        self._inputs[: self._size] = state["inputs"]
+        self._targets[: self._size] = state["targets"]
+        self._next = int(state["next"])
+        for moments, (total, squares, count) in zip(
+            (self._input_moments, self._target_moments), state["moments"], strict=True
+        ):
+            moments.total, moments.squares, moments.count = total.copy(), squares.copy(), count
+        self._generator.set_state(state["generator"])
+        self.gradient_steps = int(state["gradient_steps"])
+        self._normalisers_cache = None
 
     def predict_members(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
         """Every member's next-state prediction, ``(members, state_dim)``.

@@ -86,7 +86,7 @@ class StatePredictor(ABC):
         Returns:
             The prediction of ``s_{now + 1 + alpha}``, for the agent's next step.
         """
-        self._applied.append(np.asarray(action, dtype=np.float64))
+        self._applied.append(np.array(action, dtype=np.float64))  # a copy: callers reuse arrays
         if observation is None:
             observed_time = None
         else:
@@ -130,12 +130,13 @@ class SBSP(StatePredictor):
 
     def _advance(self, observation: np.ndarray | None, time: int | None) -> np.ndarray:
         newest = self._first + len(self._buffer) - 1  # = now - 1 + alpha
-        late = observation is not None and time is not None and time <= newest
-        if late:
-            self._recalibrate(observation, time)  # type: ignore[arg-type]
+        if observation is not None and time is not None and time > newest:
+            # alpha = 0 and no observation delay: the state is observed, nothing to predict.
+            self._buffer, self._first = [observation], time
+            return observation.copy()
+        if observation is not None and time is not None:
+            self._recalibrate(observation, time)
         self._buffer.append(self._predict(self._buffer[-1], newest))  # line 16
-        if observation is not None and not late:
-            self._recalibrate(observation, time)  # type: ignore[arg-type]  # alpha = 0, age 0
         return self._buffer[-1].copy()
 
     def _recalibrate(self, observation: np.ndarray, time: int) -> None:

@@ -177,7 +177,7 @@ class PredictiveDelayCorrection(
         if self.learn:
             self._collect(info["arrivals"])
         if self.history_length:
-            self._history.append(np.asarray(action, dtype=np.float64))
+            self._history.append(np.array(action, dtype=np.float64))  # a copy
         if self.learn and self.train_every and self._step % self.train_every == 0:
             self.train_model(self.gradient_steps)
         reward = self.reward_fn(prediction)

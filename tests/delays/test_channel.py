@@ -183,3 +183,22 @@ def test_every_packet_arrives_once_in_the_arrivals() -> None:
     for *_, info in steps:
         for time, observation in info["arrivals"]:
             assert observation[0] == time  # the counter's state at that time
+
+
+class InPlaceCounter(CounterEnv):
+    """Reuses one observation array, as some simulators do."""
+
+    def reset(self, **kwargs):  # type: ignore[no-untyped-def]
+        self.buffer = np.zeros(1)
+        super().reset(**kwargs)
+        return self.buffer, {"step": 0}
+
+    def step(self, action):  # type: ignore[no-untyped-def]
+        _, reward, terminated, truncated, info = super().step(action)
+        self.buffer[0] = len(self.applied)
+        return self.buffer, reward, terminated, truncated, info
+
+
+def test_an_environment_reusing_its_arrays_does_not_leak_through_the_delay() -> None:
+    steps = run(RandomDelay(InPlaceCounter(LENGTH), 0, 3), seed=0)
+    assert [obs for obs, *_ in steps][:6] == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]

@@ -42,7 +42,7 @@ def test_the_wifi_distribution_at_a_dividing_control_period() -> None:
         ([1, 2], [1.2, -0.2], "probabilities must be >= 0"),
         ([], [], "must be non-empty and of equal length"),
         ([1], [0.5, 0.5], "must be non-empty and of equal length"),
-        ([-1, 2], [0.5, 0.5], "delay must be a whole number of steps >= 0"),
+        ([-1, 2], [0.5, 0.5], "steps must be a whole number of steps >= 0"),
     ],
 )
 def test_bad_empirical_distributions_are_rejected(
@@ -53,9 +53,9 @@ def test_bad_empirical_distributions_are_rejected(
 
 
 def test_uniform_and_constant_reject_bad_ranges() -> None:
-    with pytest.raises(ValueError, match="low <= high"):
+    with pytest.raises(ValueError, match="low must be <= high"):
         UniformDelay(4, 2)
-    with pytest.raises(ValueError, match="delay must be a whole number of steps >= 0"):
+    with pytest.raises(ValueError, match="steps must be a whole number of steps >= 0"):
         ConstantDelay(-3)
 
 
@@ -76,8 +76,8 @@ def test_a_trace_replays_its_latencies_rounded_up_to_control_steps(tmp_path: Pat
     ("content", "error", "message"),
     [
         ("40\nfast\n", ValueError, "line 2: 'fast' is not a number"),
-        ("40\n-5\n", ValueError, "must be finite and >= 0 ms"),
-        ("", ValueError, "must hold at least one value"),
+        ("40\n-5\n", ValueError, "latencies_ms must be finite and >= 0 ms"),
+        ("", ValueError, "latencies_ms must hold at least one value"),
     ],
 )
 def test_bad_trace_files_are_rejected(
@@ -92,3 +92,11 @@ def test_bad_trace_files_are_rejected(
 def test_a_missing_trace_file_is_reported(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="does not exist"):
         TraceDelay.from_csv(tmp_path / "nope.csv", control_period_ms=40)
+
+
+@pytest.mark.parametrize("period", [0.0, -20.0])
+def test_the_control_period_must_be_positive(period: float) -> None:
+    with pytest.raises(ValueError, match="control_period_ms must be a number > 0"):
+        TraceDelay([20.0], period)
+    with pytest.raises(ValueError, match="control_period_ms must be a number > 0"):
+        EmpiricalDelay.from_milliseconds([20.0], [1.0], period)

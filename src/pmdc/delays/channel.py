@@ -190,7 +190,9 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self._actions_in_flight = []
         self._applied = (-1, self.initial_action)
         self._observations_in_flight = []
-        self._received = _ObservationPacket(-1, observation, 0.0, False, False, info)
+        self._received = _ObservationPacket(
+            -1, _fresh(observation), 0.0, False, False, _fresh(info)
+        )
         return observation, {**info, "observation_age": 0, "environment_steps": 0}
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -211,8 +213,9 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             self._environment_steps += 1
             self._cumulative_reward += float(reward)
             self._environment_done = terminated or truncated
+            # Copied now: an environment may reuse its arrays, which would leak through the delay.
             packet = _ObservationPacket(
-                t, observation, self._cumulative_reward, terminated, truncated, info
+                t, _fresh(observation), self._cumulative_reward, terminated, truncated, _fresh(info)
             )
             if self._environment_done or self._rng.random() >= self.observation_loss:
                 arrival = t + self.observation_delay.sample(self._rng)

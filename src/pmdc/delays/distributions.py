@@ -41,6 +41,12 @@ class DelayDistribution(ABC):
         """Called at every reset; stateless distributions ignore it."""
 
 
+def _check_period(control_period_ms: float) -> float:
+    if not np.isfinite(control_period_ms) or control_period_ms <= 0:
+        raise ValueError(f"control_period_ms must be a number > 0, got {control_period_ms!r}")
+    return float(control_period_ms)
+
+
 def _check_steps(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise ValueError(f"{name} must be a whole number of steps >= 0, got {value!r}")
@@ -53,7 +59,7 @@ def steps_from_milliseconds(name: str, milliseconds: float, control_period_ms: f
     Raises:
         ValueError: if it is negative or not a whole number of periods.
     """
-    periods = milliseconds / control_period_ms
+    periods = milliseconds / _check_period(control_period_ms)
     if milliseconds < 0 or not math.isclose(periods, round(periods), abs_tol=1e-9):
         raise ValueError(
             f"{name} must be a whole number of {control_period_ms:g} ms control periods >= 0, "
@@ -66,7 +72,7 @@ class ConstantDelay(DelayDistribution):
     """Every packet takes exactly ``steps`` steps."""
 
     def __init__(self, steps: int) -> None:
-        self.min_steps = self.max_steps = _check_steps("delay", steps)
+        self.min_steps = self.max_steps = _check_steps("steps", steps)
 
     def sample(self, rng: np.random.Generator) -> int:
         """Return the constant."""
@@ -80,9 +86,9 @@ class UniformDelay(DelayDistribution):
     """Uniform over the integers ``low, low + 1, ..., high`` (inclusive)."""
 
     def __init__(self, low: int, high: int) -> None:
-        low, high = _check_steps("delay range low", low), _check_steps("delay range high", high)
+        low, high = _check_steps("low", low), _check_steps("high", high)
         if high < low:
-            raise ValueError(f"delay range must have low <= high, got ({low}, {high})")
+            raise ValueError(f"low must be <= high, got low={low}, high={high}")
         self.min_steps, self.max_steps = low, high
 
     def sample(self, rng: np.random.Generator) -> int:
@@ -109,7 +115,7 @@ class EmpiricalDelay(DelayDistribution):
                 "steps and probabilities must be non-empty and of equal length, "
                 f"got {len(steps)} and {len(probabilities)}"
             )
-        self.steps = np.array([_check_steps("delay", step) for step in steps])
+        self.steps = np.array([_check_steps("steps", step) for step in steps])
         self.probabilities = np.asarray(probabilities, dtype=np.float64)
         if np.any(~np.isfinite(self.probabilities)) or np.any(self.probabilities < 0):
             raise ValueError(f"probabilities must be >= 0, got {list(probabilities)}")
@@ -158,10 +164,11 @@ class TraceDelay(DelayDistribution):
     def __init__(self, latencies_ms: Sequence[float], control_period_ms: float) -> None:
         latencies = np.asarray(latencies_ms, dtype=np.float64)
         if latencies.ndim != 1 or latencies.size == 0:
-            raise ValueError("a latency trace must hold at least one value")
+            raise ValueError("latencies_ms must hold at least one value")
         if np.any(~np.isfinite(latencies)) or np.any(latencies < 0):
-            raise ValueError(f"latency trace values must be finite and >= 0 ms, got {latencies}")
-        self.steps = np.ceil(latencies / control_period_ms - 1e-9).astype(np.int64)
+            raise ValueError(f"latencies_ms must be finite and >= 0 ms, got {latencies}")
+        period = _check_period(control_period_ms)
+        self.steps = np.ceil(latencies / period - 1e-9).astype(np.int64)
         self.min_steps, self.max_steps = int(self.steps.min()), int(self.steps.max())
         self._position = 0
 

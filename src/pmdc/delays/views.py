@@ -76,7 +76,7 @@ class ActionHistoryObservation(
         """Step the environment and record ``action`` in the history."""
         observation, reward, terminated, truncated, info = self.env.step(action)
         if self.length:
-            self._history.append(np.asarray(action, dtype=np.float64))
+            self._history.append(np.array(action, dtype=np.float64))  # a copy
         return self._augmented(observation), reward, terminated, truncated, info
 
     def _augmented(self, observation: np.ndarray) -> np.ndarray:

@@ -147,7 +147,9 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         remote_position, _ = self._arm_state("remote")
         self._previous_error = self._link[0][0] - remote_position
         self._steps = 0
-        return self._observation(), self._info(np.zeros(2))
+        info = self._info(np.zeros(2))
+        del info["kp"], info["kd"]  # no gains are applied before the first step
+        return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the gains in ``action`` for one control period.
@@ -186,7 +188,12 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @staticmethod
     def reward_from_observation(observation: np.ndarray) -> float:
-        """Eq. 5 computed from an observation: ``-||x_R - x_L||`` (the local part as received)."""
+        """Eq. 5 computed from an observation: ``-||x_R - x_L||`` (the local part as received).
+
+        It equals the step's reward when ``operator_link_delay`` is 0 (the default); with a link
+        delay the observation holds the local position the remote site received, older than the
+        true one the reward measures.
+        """
         return -float(np.linalg.norm(observation[0:3] - observation[6:9]))
 
     @staticmethod

@@ -1,0 +1,311 @@
+"""One training run: a resolved configuration in, a run directory out.
+
+A run directory holds:
+
+* ``config.json``: the resolved :class:`RunConfig` and SAC hyper-parameters;
+* ``metrics.csv``: one row per episode, appended and flushed as it ends;
+* ``tensorboard/``: the same figures and the losses, as TensorBoard event files;
+* ``checkpoints/latest.pt``: everything needed to continue (networks, optimisers, replay, the
+  PMDC dynamics model and its buffer, random generators), written at the first episode end
+  after every ``checkpoint_every`` steps and at the end, to a temporary file then renamed;
+* ``summary.json``: once finished, a deterministic evaluation over ``eval_episodes`` episodes.
+
+Runs are deterministic on the CPU for a given seed: episode ``k`` resets the environment and the
+channel with a seed drawn from ``(seed, k)``, and the learner's generator is checkpointed, so a
+run of N steps resumed to 2N gives the same metrics as 2N steps straight. ``steps`` is a lower
+bound: a run stops at the end of the episode in which it reaches it, since checkpoints are
+taken between episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import pmdc
+from pmdc.delays import PRESETS
+from pmdc.dynamics import EnsembleDynamics
+from pmdc.make import METHODS, make_env
+from pmdc.sac import SAC, SAC_PRESETS, SACConfig
+
+METRICS = [
+    "episode",
+    "env_steps",
+    "episode_reward",
+    "mean_tracking_error",
+    "wall_time",
+    "model_evaluations",
+]
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunConfig:
+    """What one run trains.
+
+    Attributes:
+        method: ``sac``, ``asac``, ``pmdc`` or ``pmdc-absp``.
+        delay: a delay preset (``pmdc delays`` lists them).
+        steps: agent steps to train for (at least; the last episode is finished).
+        seed: the one seed every random stream of the run derives from.
+        env_id: the local-remote system.
+        preset: SAC hyper-parameters, ``paper`` or ``quick``.
+        checkpoint_every: steps between checkpoints.
+        eval_episodes: deterministic evaluation episodes at the end.
+    """
+
+    method: str = "pmdc"
+    delay: str = "paper-250-290"
+    steps: int = 80_000
+    seed: int = 0
+    env_id: str = "pmdc/LocalRemotePush-v0"
+    preset: str = "paper"
+    checkpoint_every: int = 10_000
+    eval_episodes: int = 10
+
+    def __post_init__(self) -> None:
+        choices = {
+            "method": METHODS,
+            "delay": tuple(PRESETS),
+            "env_id": pmdc.ENV_IDS,
+            "preset": tuple(SAC_PRESETS),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}"
+                )
+        for name in ("steps", "checkpoint_every", "eval_episodes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+
+    @property
+    def sac(self) -> SACConfig:
+        """The SAC hyper-parameters of ``preset``."""
+        return SAC_PRESETS[self.preset]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The resolved configuration, as ``config.json`` stores it."""
+        return {**dataclasses.asdict(self), "sac": dataclasses.asdict(self.sac)}
+
+
+def _episode_seed(seed: int, episode: int) -> int:
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    temporary = path.with_suffix(path.suffix + ".tmp")
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+class _Progress:
+    """A tqdm bar with steps/s, the latest episode reward and the ETA; silent off a terminal."""
+
+    def __init__(self, total: int, initial: int, enabled: bool | None) -> None:
+        from tqdm import tqdm
+
+        enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.bar = tqdm(total=total, initial=initial, unit="step", disable=not enabled)
+
+    def update(self, steps: int, reward: float | None = None) -> None:
+        self.bar.update(steps)
+        if reward is not None:
+            self.bar.set_postfix(reward=f"{reward:.2f}", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | None:
+    """Check the run directory before any work; the checkpoint to resume from, if any."""
+    config_path, checkpoint_path = out / "config.json", out / "checkpoints" / "latest.pt"
+    if config_path.exists():
+        saved = json.loads(config_path.read_text())
+        if not resume:
+            raise ValueError(
+                f"out {str(out)!r} already holds a run; pass resume=True (--resume) to continue it"
+            )
+        mismatched = {
+            key: (saved.get(key), value)
+            for key, value in config.as_dict().items()
+            if key != "steps" and saved.get(key) != value
+        }
+        if mismatched:
+            raise ValueError(
+                f"the run in {str(out)!r} has an incompatible configuration: "
+                + ", ".join(
+                    f"{key} was {old!r}, now {new!r}" for key, (old, new) in mismatched.items()
+                )
+            )
+    elif out.exists() and any(out.iterdir()):
+        raise ValueError(f"out {str(out)!r} exists and is not a pmdc run directory")
+    if resume and checkpoint_path.exists():
+        checkpoint: dict[str, Any] = torch.load(checkpoint_path, weights_only=False)
+        return checkpoint
+    return None
+
+
+def train(
+    config: RunConfig,
+    out: str | os.PathLike[str],
+    *,
+    resume: bool = False,
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Train ``config`` into the run directory ``out``; returns the summary.
+
+    Raises:
+        ValueError: for a directory that holds another run (unless ``resume``) or a checkpoint
+            of an incompatible configuration, before any work starts.
+    """
+    out = Path(out)
+    checkpoint = _prepare(config, out, resume)
+    torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    _atomic_write(out / "config.json", json.dumps(config.as_dict(), indent=2))
+
+    env = make_env(config.env_id, delay=config.delay, method=config.method, seed=config.seed)
+    obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]  # type: ignore[index]
+    agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed)
+    model = getattr(env, "model", None)
+    steps, episode, wall_offset = 0, 0, 0.0
+    if checkpoint is not None:
+        agent.load_state_dict(checkpoint["agent"])
+        if isinstance(model, EnsembleDynamics):
+            model.load_state_dict(checkpoint["dynamics"])
+        steps, episode, wall_offset = checkpoint["steps"], checkpoint["episode"], checkpoint["wall"]
+    _truncate_metrics(out / "metrics.csv", episode)
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(out / "tensorboard"), purge_step=steps)
+    bar = _Progress(config.steps, steps, progress)
+    start = time.perf_counter() - wall_offset
+    next_checkpoint = (steps // config.checkpoint_every + 1) * config.checkpoint_every
+
+    def save() -> None:
+        state = {
+            "agent": agent.state_dict(),
+            "dynamics": model.state_dict() if isinstance(model, EnsembleDynamics) else None,
+            "steps": steps,
+            "episode": episode,
+            "wall": time.perf_counter() - start,
+        }
+        path = out / "checkpoints" / "latest.pt"
+        torch.save(state, path.with_suffix(".tmp"))
+        os.replace(path.with_suffix(".tmp"), path)
+
+    try:
+        with (out / "metrics.csv").open("a", newline="") as metrics_file:
+            metrics = csv.DictWriter(metrics_file, fieldnames=METRICS)
+            if metrics_file.tell() == 0:
+                metrics.writeheader()
+            while steps < config.steps:
+                row, losses = _run_episode(env, agent, config.sac, episode, config.seed, steps)
+                steps = row["env_steps"]
+                row["wall_time"] = round(time.perf_counter() - start, 3)
+                metrics.writerow(row)
+                metrics_file.flush()
+                for name in ("episode_reward", "mean_tracking_error", "model_evaluations"):
+                    writer.add_scalar(f"episode/{name}", row[name], steps)
+                for name, value in losses.items():
+                    writer.add_scalar(f"train/{name}", value, steps)
+                bar.update(row["env_steps"] - bar.bar.n, row["episode_reward"])
+                episode += 1
+                if steps >= next_checkpoint:
+                    save()
+                    next_checkpoint += config.checkpoint_every
+        save()
+    finally:
+        bar.close()
+        writer.close()
+
+    summary = {
+        "steps": steps,
+        "episodes": episode,
+        "wall_time": time.perf_counter() - start,
+        **evaluate(env, agent, config.eval_episodes, config.seed),
+    }
+    _atomic_write(out / "summary.json", json.dumps(summary, indent=2))
+    env.close()
+    return summary
+
+
+def _truncate_metrics(path: Path, episodes: int) -> None:
+    """Keep the header and the first ``episodes`` rows: those the checkpoint covers."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    _atomic_write(path, "".join(lines[: episodes + 1]))
+
+
+def _run_episode(
+    env: Any, agent: SAC, sac: SACConfig, episode: int, seed: int, steps: int
+) -> tuple[dict[str, Any], dict[str, float]]:
+    observation, info = env.reset(seed=_episode_seed(seed, episode))
+    total_reward, errors, losses = 0.0, [], {}
+    done = False
+    while not done:
+        if steps < sac.learning_starts:
+            action = agent.random_action()
+        else:
+            action = agent.act(observation)
+        next_observation, reward, terminated, truncated, info = env.step(action)
+        agent.buffer.add(observation, action, float(reward), next_observation, terminated)
+        observation = next_observation
+        steps += 1
+        total_reward += float(reward)
+        if "environment_info" in info:
+            errors.append(info["environment_info"]["tracking_error"])
+        if steps >= sac.learning_starts and steps % sac.train_freq == 0:
+            for _ in range(sac.gradient_steps):
+                losses = agent.update()
+        done = terminated or truncated
+    row = {
+        "episode": episode,
+        "env_steps": steps,
+        "episode_reward": round(total_reward, 6),
+        "mean_tracking_error": round(float(np.mean(errors)), 6),
+        "model_evaluations": info.get("model_evaluations", 0),
+    }
+    return row, losses
+
+
+def evaluate(env: Any, agent: SAC, episodes: int, seed: int) -> dict[str, Any]:
+    """The deterministic policy over ``episodes`` held-out episodes, with a frozen model.
+
+    The figure of the paper's Table II: the mean ± std of the per-step reward, measured at the
+    environment (``-tracking_error``, eq. 5), whatever the agent's view rewards.
+    """
+    learning = getattr(env, "learn", None)
+    if learning is not None:
+        env.learn = False
+    rewards = []
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=_episode_seed(seed + 1_000_003, episode))
+        done = False
+        while not done:
+            observation, _, terminated, truncated, info = env.step(
+                agent.act(observation, deterministic=True)
+            )
+            if "environment_info" in info:
+                rewards.append(-info["environment_info"]["tracking_error"])
+            done = terminated or truncated
+    if learning is not None:
+        env.learn = learning
+    return {
+        "eval_episodes": episodes,
+        "eval_reward_mean": float(np.mean(rewards)),
+        "eval_reward_std": float(np.std(rewards)),
+    }
