@@ -290,8 +290,8 @@ class SAC:
             )
         self.updates += 1
         return {
-            "critic_loss": float(critic_loss),
-            "actor_loss": float(actor_loss),
+            "critic_loss": float(critic_loss.detach()),
+            "actor_loss": float(actor_loss.detach()),
             "entropy_coefficient": float(alpha),
         }
 

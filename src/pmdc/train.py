@@ -38,6 +38,9 @@ from pmdc.dynamics import EnsembleDynamics
 from pmdc.make import METHODS, make_env
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
 
+#: Settings a resumed run may change: they do not alter what is learnt.
+RESUMABLE_CHANGES = ("steps", "checkpoint_every", "eval_episodes")
+
 METRICS = [
     "episode",
     "env_steps",
@@ -136,10 +139,11 @@ def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | Non
             raise ValueError(
                 f"out {str(out)!r} already holds a run; pass resume=True (--resume) to continue it"
             )
+        current = json.loads(json.dumps(config.as_dict()))  # tuples as JSON lists
         mismatched = {
             key: (saved.get(key), value)
-            for key, value in config.as_dict().items()
-            if key != "steps" and saved.get(key) != value
+            for key, value in current.items()
+            if key not in RESUMABLE_CHANGES and saved.get(key) != value
         }
         if mismatched:
             raise ValueError(
