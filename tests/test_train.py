@@ -62,7 +62,7 @@ def test_a_directory_with_another_run_is_refused(tmp_path: Path) -> None:
     train(quick(steps=100, checkpoint_every=100), tmp_path, progress=False)
     with pytest.raises(ValueError, match="already holds a run; pass resume=True"):
         train(quick(steps=100), tmp_path, progress=False)
-    with pytest.raises(ValueError, match="incompatible configuration: method was 'pmdc', now 'asac'"):
+    with pytest.raises(ValueError, match="configuration: method was 'pmdc', now 'asac'"):
         train(quick(steps=100, method="asac"), tmp_path, resume=True, progress=False)
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("mine")

@@ -1,0 +1,107 @@
+"""Our SAC against Stable-Baselines3's, side by side: steps per second and final reward.
+
+Both learners train on the same environment (``pmdc.make_env``: the local-remote system behind
+the delay channel, SAC's view) with the same hyper-parameters (SB3's defaults, the given buffer,
+learning start and batch) for the same steps, one intra-op thread each, seed by seed, in one
+process. Each is then evaluated deterministically on the same held-out episodes, by the reward
+per step measured at the environment (-tracking error, m). Prints every run, and last the
+median steps/s of both and their ratio.
+
+    python benchmarks/sac_vs_sb3.py [--steps 6000] [--learning-starts 1000] [--seeds 3]
+                                    [--delay none] [--bf16]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+import pmdc
+from pmdc.sac import SAC, SACConfig
+from pmdc.train import evaluate, run_episode
+
+
+def train_ours(args: argparse.Namespace, seed: int) -> tuple[float, float]:
+    env = pmdc.make_env(args.env, delay=args.delay, method="sac", seed=seed)
+    config = SACConfig(
+        buffer_size=args.buffer,
+        learning_starts=args.learning_starts,
+        batch_size=args.batch,
+        bf16=args.bf16,
+    )
+    agent = SAC(env.observation_space.shape[0], env.action_space.shape[0], config, seed=seed)
+    start, steps, episode = time.perf_counter(), 0, 0
+    while steps < args.steps:
+        row, _ = run_episode(env, agent, config, episode, seed, steps)
+        steps, episode = row["env_steps"], episode + 1
+    rate = steps / (time.perf_counter() - start)
+    reward = evaluate(env, agent, args.eval_episodes, seed=1234)["eval_reward_mean"]
+    return rate, reward
+
+
+class _SB3Policy:
+    """Lets :func:`pmdc.train.evaluate` drive an SB3 model."""
+
+    def __init__(self, model: object) -> None:
+        self.model = model
+
+    def act(self, observation: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        action, _ = self.model.predict(observation, deterministic=deterministic)  # type: ignore[attr-defined]
+        return np.asarray(action)
+
+
+def train_sb3(args: argparse.Namespace, seed: int) -> tuple[float, float]:
+    from stable_baselines3 import SAC as SB3SAC
+
+    env = pmdc.make_env(args.env, delay=args.delay, method="sac", seed=seed)
+    model = SB3SAC(
+        "MlpPolicy",
+        env,
+        buffer_size=args.buffer,
+        learning_starts=args.learning_starts,
+        batch_size=args.batch,
+        policy_kwargs={"net_arch": [256, 256]},
+        seed=seed,
+        device="cpu",
+    )
+    start = time.perf_counter()
+    model.learn(total_timesteps=args.steps)
+    rate = args.steps / (time.perf_counter() - start)
+    reward = evaluate(env, _SB3Policy(model), args.eval_episodes, seed=1234)["eval_reward_mean"]
+    return rate, reward
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="pmdc/LocalRemotePush-v0", choices=pmdc.ENV_IDS)
+    parser.add_argument("--delay", default="none")
+    parser.add_argument("--steps", type=int, default=6000)
+    parser.add_argument("--learning-starts", type=int, default=1000)
+    parser.add_argument("--buffer", type=int, default=20_000)
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--bf16", action="store_true", help="our SAC in bfloat16 autocast")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    torch.set_flush_denormal(True)  # both learners: denormal floats slow x86 arithmetic
+
+    rates: dict[str, list[float]] = {"ours": [], "sb3": []}
+    for seed in range(args.seeds):
+        for name, run in (("ours", train_ours), ("sb3", train_sb3)):
+            rate, reward = run(args, seed)
+            rates[name].append(rate)
+            print(
+                f"seed {seed} {name:4s}: {rate:6.1f} steps/s, final reward {reward:.4f} per step",
+                flush=True,
+            )
+    ours, sb3 = statistics.median(rates["ours"]), statistics.median(rates["sb3"])
+    print(f"median steps/s: ours {ours:.1f}, SB3 {sb3:.1f}, ratio {ours / sb3:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
