@@ -258,6 +258,12 @@ def _truncate_metrics(path: Path, episodes: int) -> None:
 def run_episode(
     env: Any, agent: SAC, sac: SACConfig, episode: int, seed: int, steps: int
 ) -> tuple[dict[str, Any], dict[str, float]]:
+    """Run episode ``episode`` of a run, learning as SB3's SAC does; its metrics row and losses.
+
+    Uniformly random actions until ``learning_starts`` steps, then the policy's, with
+    ``gradient_steps`` updates every ``train_freq`` steps. ``steps`` counts the run's steps
+    before this episode.
+    """
     observation, info = env.reset(seed=_episode_seed(seed, episode))
     total_reward, errors, losses = 0.0, [], {}
     done = False
