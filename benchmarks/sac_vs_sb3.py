@@ -3,12 +3,14 @@
 Both learners train on the same environment (``pmdc.make_env``: the local-remote system behind
 the delay channel, SAC's view) with the same hyper-parameters (SB3's defaults, the given buffer,
 learning start and batch) for the same steps, one intra-op thread each, seed by seed, in one
-process. Each is then evaluated deterministically on the same held-out episodes, by the reward
-per step measured at the environment (-tracking error, m). Prints every run, and last the
-median steps/s of both and their ratio.
+process: ours in fp32, ours with bf16 matrix products, and SB3. Each library runs as it ships:
+ours flushes denormal floats (as ``pmdc train`` does), SB3 does not (``--sb3-flush-denormal``
+gives it that too). Each is then evaluated deterministically on the same held-out episodes, by
+the reward per step measured at the environment (-tracking error, m). Prints every run, and last
+the median steps/s of ours (fp32) and SB3's and their ratio.
 
     python benchmarks/sac_vs_sb3.py [--steps 6000] [--learning-starts 1000] [--seeds 3]
-                                    [--delay none] [--bf16]
+                                    [--delay none] [--sb3-flush-denormal]
 """
 
 from __future__ import annotations
@@ -25,13 +27,14 @@ from pmdc.sac import SAC, SACConfig
 from pmdc.train import evaluate, run_episode
 
 
-def train_ours(args: argparse.Namespace, seed: int) -> tuple[float, float]:
+def train_ours(args: argparse.Namespace, seed: int, bf16: bool) -> tuple[float, float]:
+    torch.set_flush_denormal(True)
     env = pmdc.make_env(args.env, delay=args.delay, method="sac", seed=seed)
     config = SACConfig(
         buffer_size=args.buffer,
         learning_starts=args.learning_starts,
         batch_size=args.batch,
-        bf16=args.bf16,
+        bf16=bf16,
     )
     agent = SAC(env.observation_space.shape[0], env.action_space.shape[0], config, seed=seed)
     start, steps, episode = time.perf_counter(), 0, 0
@@ -57,6 +60,7 @@ class _SB3Policy:
 def train_sb3(args: argparse.Namespace, seed: int) -> tuple[float, float]:
     from stable_baselines3 import SAC as SB3SAC
 
+    torch.set_flush_denormal(args.sb3_flush_denormal)
     env = pmdc.make_env(args.env, delay=args.delay, method="sac", seed=seed)
     model = SB3SAC(
         "MlpPolicy",
