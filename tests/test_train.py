@@ -106,3 +106,63 @@ def test_the_cli_trains_and_reports(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "deterministic evaluation over 1 episodes" in capsys.readouterr().out
     assert main([*argv[:-2], "--steps", "-5", "--out", str(tmp_path / "bad")]) == 2
     assert "steps must be an integer >= 1, got -5" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("signal_name", ["SIGINT", "SIGKILL"])
+def test_an_interrupted_run_leaves_a_directory_that_resumes(
+    tmp_path: Path, signal_name: str
+) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run = tmp_path / "run"
+    argv = [
+        sys.executable,
+        "-m",
+        "pmdc.cli",
+        "train",
+        "--method",
+        "sac",
+        "--env",
+        POINT_MASS,
+        "--delay",
+        "paper-90-130",
+        "--preset",
+        "quick",
+        "--steps",
+        "100000",
+        "--checkpoint-every",
+        "200",
+        "--eval-episodes",
+        "1",
+        "--out",
+        str(run),
+    ]
+    process = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (run / "checkpoints" / "latest.pt").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    process.send_signal(getattr(signal, signal_name))
+    _, err = process.communicate(timeout=60)
+    if signal_name == "SIGINT":
+        assert process.returncode == 130 and "continue with --resume" in err
+    assert not (run / "summary.json").exists()
+    finished = rows(run)  # readable, whole rows only
+    assert finished and [int(r["episode"]) for r in finished] == list(range(len(finished)))
+    summary = train(
+        quick(
+            method="sac",
+            steps=int(finished[-1]["env_steps"]) + 300,
+            checkpoint_every=200,
+            eval_episodes=1,
+        ),
+        run,
+        resume=True,
+        progress=False,
+    )
+    resumed = rows(run)
+    assert [int(r["episode"]) for r in resumed] == list(range(len(resumed)))
+    assert summary["steps"] >= int(finished[-1]["env_steps"])

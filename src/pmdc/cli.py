@@ -164,7 +164,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 checkpoint_every=args.checkpoint_every,
                 eval_episodes=args.eval_episodes,
             )
-            summary = train(config, args.out, resume=args.resume, progress=args.progress)
+            try:
+                summary = train(config, args.out, resume=args.resume, progress=args.progress)
+            except KeyboardInterrupt:
+                print(
+                    f"pmdc train: interrupted; continue with --resume --out {args.out}",
+                    file=sys.stderr,
+                )
+                return 130
             print(
                 f"{args.method} under {args.delay}: {summary['steps']} steps in "
                 f"{summary['wall_time']:.0f} s; deterministic evaluation over "
