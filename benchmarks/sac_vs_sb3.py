@@ -89,22 +89,34 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--bf16", action="store_true", help="our SAC in bfloat16 autocast")
+    parser.add_argument(
+        "--sb3-flush-denormal",
+        action="store_true",
+        help="flush denormal floats for SB3 too (it does not by default)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    torch.set_flush_denormal(True)  # both learners: denormal floats slow x86 arithmetic
 
-    rates: dict[str, list[float]] = {"ours": [], "sb3": []}
+    learners = {
+        "ours": lambda seed: train_ours(args, seed, bf16=False),
+        "ours-bf16": lambda seed: train_ours(args, seed, bf16=True),
+        "sb3": lambda seed: train_sb3(args, seed),
+    }
+    rates: dict[str, list[float]] = {name: [] for name in learners}
     for seed in range(args.seeds):
-        for name, run in (("ours", train_ours), ("sb3", train_sb3)):
-            rate, reward = run(args, seed)
+        for name, run in learners.items():
+            rate, reward = run(seed)
             rates[name].append(rate)
             print(
-                f"seed {seed} {name:4s}: {rate:6.1f} steps/s, final reward {reward:.4f} per step",
+                f"seed {seed} {name:9s}: {rate:6.1f} steps/s, final reward {reward:.4f} per step",
                 flush=True,
             )
-    ours, sb3 = statistics.median(rates["ours"]), statistics.median(rates["sb3"])
-    print(f"median steps/s: ours {ours:.1f}, SB3 {sb3:.1f}, ratio {ours / sb3:.2f}x")
+    median = {name: statistics.median(values) for name, values in rates.items()}
+    print(f"ours-bf16 / SB3: {median['ours-bf16'] / median['sb3']:.2f}x")
+    print(
+        f"median steps/s: ours {median['ours']:.1f}, SB3 {median['sb3']:.1f}, "
+        f"ratio {median['ours'] / median['sb3']:.2f}x"
+    )
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ ENV_IDS = ("pmdc/LocalRemotePush-v0", "pmdc/LocalRemotePointMass-v0")
 gym.register(
     id="pmdc/LocalRemotePush-v0",
     entry_point="pmdc.envs.local_remote:LocalRemotePushEnv",
-    disable_env_checker=False,
 )
 gym.register(
     id="pmdc/LocalRemotePointMass-v0",

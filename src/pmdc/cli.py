@@ -145,81 +145,86 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _delays(args: argparse.Namespace) -> int:
+    for preset in PRESETS.values():
+        print(preset.describe(args.control_period_ms))
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    config = RunConfig(
+        method=args.method,
+        delay=args.delay,
+        steps=args.steps,
+        seed=args.seed,
+        env_id=args.env,
+        preset=args.preset,
+        checkpoint_every=args.checkpoint_every,
+        eval_episodes=args.eval_episodes,
+    )
+    try:
+        summary = train(config, args.out, resume=args.resume, progress=args.progress)
+    except KeyboardInterrupt:
+        print(f"pmdc train: interrupted; continue with --resume --out {args.out}", file=sys.stderr)
+        return 130
+    print(
+        f"{args.method} under {args.delay}: {summary['steps']} steps in "
+        f"{summary['wall_time']:.0f} s; deterministic evaluation over "
+        f"{summary['eval_episodes']} episodes: reward per step "
+        f"{summary['eval_reward_mean']:.4f} ± {summary['eval_reward_std']:.4f}"
+    )
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    result = evaluate_fixed_gains(
+        args.env, args.kp, args.kd, episodes=args.episodes, seed=args.seed, **_run_settings(args)
+    )
+    print(PRESETS[args.delay].describe(args.control_period_ms))
+    print(_describe(result))
+    return 0
+
+
+def _tune_pd(args: argparse.Namespace) -> int:
+    if args.eval_episodes < 1:
+        raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
+    results = tune_fixed_gains(
+        args.env,
+        args.kp_grid,
+        args.kd_grid,
+        episodes=args.episodes,
+        seed=args.seed,
+        **_run_settings(args),
+    )
+    print(PRESETS[args.delay].describe(args.control_period_ms))
+    print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
+    for result in results[:5]:
+        print("  " + _describe(result))
+    best = results[0]
+    held_out = evaluate_fixed_gains(
+        args.env,
+        best.kp,
+        best.kd,
+        episodes=args.eval_episodes,
+        seed=HELD_OUT_SEED + args.seed,
+        **_run_settings(args),
+    )
+    print(f"best fixed gains on held-out seeds, delay {args.delay}:")
+    print("  " + _describe(held_out))
+    return 0
+
+
+COMMANDS = {"delays": _delays, "train": _train, "eval": _eval, "tune-pd": _tune_pd}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``pmdc`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "delays":
-            for preset in PRESETS.values():
-                print(preset.describe(args.control_period_ms))
-            return 0
-        if args.command == "train":
-            config = RunConfig(
-                method=args.method,
-                delay=args.delay,
-                steps=args.steps,
-                seed=args.seed,
-                env_id=args.env,
-                preset=args.preset,
-                checkpoint_every=args.checkpoint_every,
-                eval_episodes=args.eval_episodes,
-            )
-            try:
-                summary = train(config, args.out, resume=args.resume, progress=args.progress)
-            except KeyboardInterrupt:
-                print(
-                    f"pmdc train: interrupted; continue with --resume --out {args.out}",
-                    file=sys.stderr,
-                )
-                return 130
-            print(
-                f"{args.method} under {args.delay}: {summary['steps']} steps in "
-                f"{summary['wall_time']:.0f} s; deterministic evaluation over "
-                f"{summary['eval_episodes']} episodes: reward per step "
-                f"{summary['eval_reward_mean']:.4f} ± {summary['eval_reward_std']:.4f}"
-            )
-            return 0
-        if args.command == "eval":
-            result = evaluate_fixed_gains(
-                args.env,
-                args.kp,
-                args.kd,
-                episodes=args.episodes,
-                seed=args.seed,
-                **_run_settings(args),
-            )
-            print(PRESETS[args.delay].describe(args.control_period_ms))
-            print(_describe(result))
-        elif args.command == "tune-pd":
-            if args.eval_episodes < 1:
-                raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
-            results = tune_fixed_gains(
-                args.env,
-                args.kp_grid,
-                args.kd_grid,
-                episodes=args.episodes,
-                seed=args.seed,
-                **_run_settings(args),
-            )
-            print(PRESETS[args.delay].describe(args.control_period_ms))
-            print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
-            for result in results[:5]:
-                print("  " + _describe(result))
-            best = results[0]
-            held_out = evaluate_fixed_gains(
-                args.env,
-                best.kp,
-                best.kd,
-                episodes=args.eval_episodes,
-                seed=HELD_OUT_SEED + args.seed,
-                **_run_settings(args),
-            )
-            print(f"best fixed gains on held-out seeds, delay {args.delay}:")
-            print("  " + _describe(held_out))
+        return COMMANDS[args.command](args)
     except (ValueError, TypeError, FileNotFoundError) as error:
         print(f"pmdc {args.command}: error: {error}", file=sys.stderr)
         return 2
-    return 0
 
 
 if __name__ == "__main__":
