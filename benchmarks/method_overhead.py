@@ -4,10 +4,11 @@ The paper's Table I: PMDC/SAC 1.04-1.08 and ABSP/SBSP 1.38-2.22 over 80k-step ru
 here trains for ``--steps`` agent steps on ``pmdc/LocalRemotePush-v0`` with the paper's SAC
 settings but an earlier learning start (default 1,000, so that the steps measured are learning
 steps, which make up 75% of an 80k-step run), including PMDC's own model training. Methods run
-one after another within each preset, in one process, one thread. Prints each run's steps/s and
-the ratios, last the largest PMDC/SAC ratio.
+one after another within each round, ``--rounds`` rounds per preset, in one process, one
+thread; the ratios are of the median times. Prints each preset's steps/s and ratios, last the
+largest PMDC/SAC ratio.
 
-    python benchmarks/method_overhead.py [--steps 3000] [--learning-starts 1000]
+    python benchmarks/method_overhead.py [--steps 3000] [--learning-starts 1000] [--rounds 3]
                                          [--model-train-every 1]
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import statistics
 import time
 
 import torch
@@ -43,6 +45,7 @@ def main() -> None:
     parser.add_argument("--env", default="pmdc/LocalRemotePush-v0", choices=pmdc.ENV_IDS)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--learning-starts", type=int, default=1000)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument(
         "--model-train-every",
         type=int,
@@ -55,7 +58,11 @@ def main() -> None:
 
     worst = 0.0
     for delay in [name for name in PRESETS if name != "none"]:
-        per_step = {method: seconds(method, delay, args) for method in ("sac", "pmdc", "pmdc-absp")}
+        times: dict[str, list[float]] = {"sac": [], "pmdc": [], "pmdc-absp": []}
+        for _ in range(args.rounds):
+            for method, values in times.items():
+                values.append(seconds(method, delay, args))
+        per_step = {method: statistics.median(values) for method, values in times.items()}
         pmdc_sac = per_step["pmdc"] / per_step["sac"]
         absp_sbsp = per_step["pmdc-absp"] / per_step["pmdc"]
         worst = max(worst, pmdc_sac)
