@@ -16,8 +16,9 @@ import gymnasium as gym
 import numpy as np
 
 import pmdc
-from pmdc.envs.base import LocalRemoteEnv, check_integer
+from pmdc.envs.base import LocalRemoteEnv
 from pmdc.make import make_env
+from pmdc.validation import check_integer
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -21,6 +21,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pmdc.validation import check_integer
+
 Model = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -45,10 +47,8 @@ class StatePredictor(ABC):
     """
 
     def __init__(self, model: Model, alpha: int, initial_action: np.ndarray) -> None:
-        if isinstance(alpha, bool) or not isinstance(alpha, (int, np.integer)) or alpha < 0:
-            raise ValueError(f"alpha must be an integer >= 0, got {alpha!r}")
         self.model = model
-        self.alpha = int(alpha)
+        self.alpha = check_integer("alpha", alpha, minimum=0)
         self.initial_action = np.asarray(initial_action, dtype=np.float64)
         self.evaluations = 0
         self.total_evaluations = 0

@@ -37,6 +37,7 @@ from pmdc.delays import PRESETS
 from pmdc.dynamics import EnsembleDynamics
 from pmdc.make import METHODS, make_env
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
+from pmdc.validation import check_integer
 
 #: Settings a resumed run may change: they do not alter what is learnt.
 RESUMABLE_CHANGES = ("steps", "checkpoint_every", "eval_episodes")
@@ -88,9 +89,7 @@ class RunConfig:
                     f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}"
                 )
         for name in ("steps", "checkpoint_every", "eval_episodes"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            check_integer(name, getattr(self, name), minimum=1)
 
     @property
     def sac(self) -> SACConfig:

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from pmdc.delays.channel import RandomDelay
+from pmdc.validation import check_integer
 
 
 class ActionHistoryObservation(
@@ -43,15 +44,13 @@ class ActionHistoryObservation(
     def __init__(self, env: gym.Env[Any, Any], length: int, initial_action: Any = None) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, length=length, initial_action=initial_action)
         gym.Wrapper.__init__(self, env)
-        if isinstance(length, bool) or not isinstance(length, (int, np.integer)) or length < 0:
-            raise ValueError(f"length must be an integer >= 0, got {length!r}")
         observation_space, action_space = env.observation_space, env.action_space
         for name, space in (("observation", observation_space), ("action", action_space)):
             if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
                 raise TypeError(f"{name} space must be a flat Box, got {space}")
         assert isinstance(observation_space, gym.spaces.Box)
         assert isinstance(action_space, gym.spaces.Box)
-        self.length = int(length)
+        self.length = check_integer("length", length, minimum=0)
         if initial_action is None:
             initial_action = getattr(env, "initial_action", np.zeros(action_space.shape))
         self.initial_action = np.asarray(initial_action, dtype=np.float64)

@@ -17,6 +17,7 @@ import numpy as np
 
 from pmdc.envs.operators import LocalObservation, OperatorLike, ResettableOperator
 from pmdc.envs.pd import GainBounds, pd_action
+from pmdc.validation import check_integer
 
 #: Both simulations integrate in steps of this length; a control period must be a multiple.
 PHYSICS_STEP_MS = 2
@@ -40,13 +41,6 @@ def substeps_for(control_period_ms: float) -> int:
             f"step, got {control_period_ms!r}"
         )
     return round(substeps)
-
-
-def check_integer(name: str, value: Any, *, minimum: int) -> int:
-    """Return ``value`` as an ``int``, or raise a ``ValueError`` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
