@@ -17,8 +17,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# The quick grid (every method under every delay, 2 seeds, about 10 min on 2 cores), then its
+# report: runs/quick/REPORT.md. Rerunning skips what is finished.
 demo: install
-	$(BIN)/pmdc tune-pd --env pmdc/LocalRemotePush-v0 --episodes 5 --eval-episodes 20
+	$(BIN)/pmdc reproduce --grid quick --out runs/quick
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks

@@ -23,8 +23,9 @@ import numpy as np
 import torch
 
 import pmdc
+from pmdc.evaluation import evaluate
 from pmdc.sac import SAC, SACConfig
-from pmdc.train import evaluate, run_episode
+from pmdc.train import run_episode
 
 
 def train_ours(args: argparse.Namespace, seed: int, bf16: bool) -> tuple[float, float]:
@@ -42,19 +43,12 @@ def train_ours(args: argparse.Namespace, seed: int, bf16: bool) -> tuple[float, 
         row, _ = run_episode(env, agent, config, episode, seed, steps)
         steps, episode = row["env_steps"], episode + 1
     rate = steps / (time.perf_counter() - start)
-    reward = evaluate(env, agent, args.eval_episodes, seed=1234)["eval_reward_mean"]
+
+    def policy(observation: np.ndarray) -> np.ndarray:
+        return agent.act(observation, deterministic=True)
+
+    reward = evaluate(env, policy, args.eval_episodes, seed=1234).summary()["eval_reward_mean"]
     return rate, reward
-
-
-class _SB3Policy:
-    """Lets :func:`pmdc.train.evaluate` drive an SB3 model."""
-
-    def __init__(self, model: object) -> None:
-        self.model = model
-
-    def act(self, observation: np.ndarray, deterministic: bool = False) -> np.ndarray:
-        action, _ = self.model.predict(observation, deterministic=deterministic)  # type: ignore[attr-defined]
-        return np.asarray(action)
 
 
 def train_sb3(args: argparse.Namespace, seed: int) -> tuple[float, float]:
@@ -75,7 +69,11 @@ def train_sb3(args: argparse.Namespace, seed: int) -> tuple[float, float]:
     start = time.perf_counter()
     model.learn(total_timesteps=args.steps)
     rate = args.steps / (time.perf_counter() - start)
-    reward = evaluate(env, _SB3Policy(model), args.eval_episodes, seed=1234)["eval_reward_mean"]
+
+    def policy(observation: np.ndarray) -> np.ndarray:
+        return np.asarray(model.predict(observation, deterministic=True)[0])
+
+    reward = evaluate(env, policy, args.eval_episodes, seed=1234).summary()["eval_reward_mean"]
     return rate, reward
 
 

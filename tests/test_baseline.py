@@ -1,6 +1,17 @@
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
 import pytest
 
-from pmdc.baseline import evaluate_fixed_gains, tune_fixed_gains
+from pmdc.baseline import (
+    FixedGainRunConfig,
+    evaluate_fixed_gains,
+    run_fixed_gains,
+    tune_fixed_gains,
+)
+from pmdc.evaluation import Evaluation
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
@@ -34,3 +45,21 @@ def test_tuning_ranks_the_gains_and_beats_a_sluggish_controller() -> None:
 def test_bad_input_is_rejected(call, message: str) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def test_a_fixed_gain_run_writes_a_run_directory(tmp_path: Path) -> None:
+    config = FixedGainRunConfig(
+        env_id=POINT_MASS, delay="paper-90-130", kp_grid=(20.0, 60.0), kd_grid=(0.0,),
+        tuning_episodes=2, eval_episodes=3,
+    )  # fmt: skip
+    summary = run_fixed_gains(config, tmp_path / "pd")
+    assert summary["kp"] == 60.0 and summary["eval_episodes"] == 3
+    evaluation = Evaluation.load(tmp_path / "pd" / "evaluation.npz")
+    assert evaluation.rewards.shape == (3, 50) and evaluation.local_positions.shape == (3, 50, 3)
+    assert np.isclose(evaluation.rewards.mean(), summary["eval_reward_mean"])
+    assert json.loads((tmp_path / "pd" / "config.json").read_text())["method"] == "pd"
+    run_fixed_gains(config, tmp_path / "pd")  # the same run again is fine
+    with pytest.raises(ValueError, match="already holds a different run"):
+        run_fixed_gains(dataclasses.replace(config, eval_episodes=4), tmp_path / "pd")
+    with pytest.raises(ValueError, match="delay must be one of"):
+        FixedGainRunConfig(delay="slow")

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from pmdc.cli import main
@@ -66,3 +68,18 @@ def test_eval_under_a_delay_preset(capsys: pytest.CaptureFixture[str]) -> None:
 
     # The gains sent take 24 steps to arrive; until then the remote site runs mid-range gains.
     assert error(delayed) > error(direct)
+
+
+def test_reproduce_and_report_refuse_bad_input_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["report", str(tmp_path)]) == 2
+    assert "is not a sweep directory (no sweep.json)" in capsys.readouterr().err
+    argv = ["reproduce", "--grid", "quick", "--out", str(tmp_path / "sweep")]
+    assert main([*argv, "--steps", "0"]) == 2
+    assert "steps must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert main([*argv, "--address", "ray://head:10001"]) == 2
+    assert "address is for the ray backend only" in capsys.readouterr().err
+    assert not (tmp_path / "sweep").exists()
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--grid", "huge", "--out", str(tmp_path)])

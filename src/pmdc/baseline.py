@@ -8,17 +8,29 @@ tracking error is measured at the environment, every environment step.
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import os
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import pmdc
+from pmdc.delays import PRESETS
 from pmdc.envs.base import LocalRemoteEnv
+from pmdc.evaluation import evaluate
 from pmdc.make import make_env
+from pmdc.rundir import CONFIG, EVALUATION, SUMMARY, atomic_write_json
 from pmdc.validation import check_integer
+
+#: The default tuning grid: Kp 5, 10, ..., 60 and Kd 0, 1.25, ..., 5 (inside the default bounds).
+KP_GRID = tuple(float(kp) for kp in np.linspace(5, 60, 12))
+KD_GRID = (0.0, 1.25, 2.5, 3.75, 5.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -133,3 +145,87 @@ def tune_fixed_gains(
     finally:
         env.close()
     return sorted(results, key=lambda result: result.mean_error)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FixedGainRunConfig:
+    """The fixed-gain reference row of a sweep: gains grid-tuned under ``delay``, then evaluated.
+
+    Tuning runs ``tuning_episodes`` episodes per grid point (seeds ``seed, seed + 1, ...``);
+    the best gains are evaluated on the held-out episodes every learned run of ``seed`` is
+    evaluated on (:func:`pmdc.evaluation.evaluation_seed`), so Table II compares like with like.
+
+    Attributes:
+        delay: a delay preset; the gains travel through it as an agent's would.
+        seed: the run's seed.
+        env_id: the local-remote system.
+        kp_grid: the Kp values tried.
+        kd_grid: the Kd values tried.
+        tuning_episodes: episodes per grid point.
+        eval_episodes: held-out evaluation episodes.
+    """
+
+    delay: str = "none"
+    seed: int = 0
+    env_id: str = "pmdc/LocalRemotePush-v0"
+    kp_grid: tuple[float, ...] = KP_GRID
+    kd_grid: tuple[float, ...] = KD_GRID
+    tuning_episodes: int = 5
+    eval_episodes: int = 10
+
+    def __post_init__(self) -> None:
+        if self.delay not in PRESETS:
+            raise ValueError(f"delay must be one of {list(PRESETS)}, got {self.delay!r}")
+        if self.env_id not in pmdc.ENV_IDS:
+            raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
+        check_integer("seed", self.seed, minimum=0)
+        for name in ("tuning_episodes", "eval_episodes"):
+            check_integer(name, getattr(self, name), minimum=1)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The resolved configuration, as ``config.json`` stores it (``method`` is ``"pd"``)."""
+        return {"method": "pd", **dataclasses.asdict(self)}
+
+
+def run_fixed_gains(config: FixedGainRunConfig, out: str | os.PathLike[str]) -> dict[str, Any]:
+    """Tune and evaluate ``config`` into the run directory ``out``; returns the summary.
+
+    The directory gets ``config.json``, ``evaluation.npz`` and, last, ``summary.json``, as a
+    learned run's does. A directory that holds another configuration is refused.
+
+    Raises:
+        ValueError: for a directory that holds another run, or gains outside the bounds,
+            before any episode runs.
+    """
+    out = Path(out)
+    wanted = json.loads(json.dumps(config.as_dict()))  # tuples as JSON lists
+    if (out / CONFIG).exists() and json.loads((out / CONFIG).read_text()) != wanted:
+        raise ValueError(f"out {str(out)!r} already holds a different run")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / CONFIG, wanted)
+    start = time.perf_counter()
+    best = tune_fixed_gains(
+        config.env_id,
+        config.kp_grid,
+        config.kd_grid,
+        episodes=config.tuning_episodes,
+        seed=config.seed,
+        delay=config.delay,
+    )[0]
+    env, system = _make_env(config.env_id, config.delay, None)
+    action = system.gain_bounds.action_from_gains(best.kp, best.kd)
+    try:
+        evaluation = evaluate(env, lambda _: action, config.eval_episodes, config.seed)
+    finally:
+        env.close()
+    evaluation.save(out / EVALUATION)
+    summary = {
+        "steps": 0,
+        "wall_time": time.perf_counter() - start,
+        "kp": best.kp,
+        "kd": best.kd,
+        "tuning_error": best.mean_error,
+        **evaluation.summary(),
+    }
+    atomic_write_json(out / SUMMARY, summary)
+    return summary

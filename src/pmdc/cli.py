@@ -1,19 +1,26 @@
-"""The ``pmdc`` command line: ``train``, ``eval`` and ``tune-pd`` (the fixed PD), ``delays``."""
+"""The ``pmdc`` command line: train, reproduce, report, eval, tune-pd and delays."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
 import pmdc
-from pmdc.baseline import TrackingResult, evaluate_fixed_gains, tune_fixed_gains
+from pmdc.baseline import (
+    KD_GRID,
+    KP_GRID,
+    TrackingResult,
+    evaluate_fixed_gains,
+    tune_fixed_gains,
+)
 from pmdc.delays import PRESETS
 from pmdc.make import METHODS
+from pmdc.report import write_report
 from pmdc.sac import SAC_PRESETS
+from pmdc.sweep import BACKENDS, ERROR_FILE, GRIDS, Outcome, run_sweep
 from pmdc.train import RunConfig, train
 
 #: Held-out seeds for the evaluation after tuning start here, away from the tuning seeds.
@@ -119,18 +126,53 @@ def build_parser() -> argparse.ArgumentParser:
         help="show a progress bar (default: when stderr is a terminal)",
     )
 
+    reproduce = commands.add_parser(
+        "reproduce", help="run the paper's experiments (a grid of runs), resumable"
+    )
+    reproduce.add_argument("--grid", required=True, choices=list(GRIDS), help="what to run")
+    reproduce.add_argument("--out", required=True, help="sweep directory (rerun to continue)")
+    reproduce.add_argument(
+        "--seeds", type=int, default=None, help="seeds 0..N-1 (default: the grid's: paper 5)"
+    )
+    reproduce.add_argument(
+        "--backend", default="local", choices=BACKENDS, help="(default: %(default)s)"
+    )
+    reproduce.add_argument(
+        "--address", default=None, help="Ray cluster to join (default: start a local one)"
+    )
+    reproduce.add_argument(
+        "--workers", type=int, default=None, help="parallel runs (default: one per CPU)"
+    )
+    reproduce.add_argument(
+        "--env", default=None, choices=pmdc.ENV_IDS, help="override the grid's system"
+    )
+    reproduce.add_argument(
+        "--steps", type=int, default=None, help="override the grid's steps per run"
+    )
+    reproduce.add_argument(
+        "--report",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="write REPORT.md and the figures when the sweep ends (default: yes)",
+    )
+
+    report = commands.add_parser(
+        "report", help="write REPORT.md and figures (Tables I-II, Figs. 2-3) from a sweep"
+    )
+    report.add_argument("directory", help="a sweep directory from `pmdc reproduce`")
+
     tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
     _add_env_arguments(tune)
     tune.add_argument(
         "--kp-grid",
         type=_float_list,
-        default=[float(kp) for kp in np.linspace(5, 60, 12)],
+        default=list(KP_GRID),
         help="comma-separated Kp values (default: 5,10,...,60)",
     )
     tune.add_argument(
         "--kd-grid",
         type=_float_list,
-        default=[0.0, 1.25, 2.5, 3.75, 5.0],
+        default=list(KD_GRID),
         help="comma-separated Kd values (default: 0,1.25,2.5,3.75,5)",
     )
     tune.add_argument(
@@ -176,6 +218,51 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    overrides = {
+        key: value
+        for key, value in (("env_id", args.env), ("steps", args.steps))
+        if value is not None
+    }
+    grid = dataclasses.replace(GRIDS[args.grid], **overrides)
+
+    def progress(outcome: Outcome) -> None:
+        detail = f" in {outcome.seconds:.0f} s" if outcome.status == "done" else ""
+        detail += f": {outcome.error}" if outcome.error else ""
+        print(f"{outcome.status:>7} {outcome.name}{detail}", flush=True)
+
+    try:
+        outcomes = run_sweep(
+            grid,
+            args.out,
+            seeds=args.seeds,
+            backend=args.backend,
+            workers=args.workers,
+            address=args.address,
+            on_outcome=progress,
+        )
+    except KeyboardInterrupt:
+        print("pmdc reproduce: interrupted; rerun the same command to continue", file=sys.stderr)
+        return 130
+    failed = [outcome.name for outcome in outcomes if outcome.status == "failed"]
+    print(f"{len(outcomes) - len(failed)} of {len(outcomes)} runs finished in {args.out}")
+    if args.report:
+        print(f"report: {write_report(args.out)}")
+    if failed:
+        print(
+            f"pmdc reproduce: {len(failed)} runs failed (see their {ERROR_FILE}): "
+            + ", ".join(failed),
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    print(write_report(args.directory))
+    return 0
+
+
 def _eval(args: argparse.Namespace) -> int:
     result = evaluate_fixed_gains(
         args.env, args.kp, args.kd, episodes=args.episodes, seed=args.seed, **_run_settings(args)
@@ -214,7 +301,14 @@ def _tune_pd(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"delays": _delays, "train": _train, "eval": _eval, "tune-pd": _tune_pd}
+COMMANDS = {
+    "delays": _delays,
+    "train": _train,
+    "eval": _eval,
+    "tune-pd": _tune_pd,
+    "reproduce": _reproduce,
+    "report": _report,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

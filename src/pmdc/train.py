@@ -8,7 +8,10 @@ A run directory holds:
 * ``checkpoints/latest.pt``: everything needed to continue (networks, optimisers, replay, the
   PMDC dynamics model and its buffer, random generators), written at the first episode end
   after every ``checkpoint_every`` steps and at the end, to a temporary file then renamed;
+* ``evaluation.npz``: the positions of both arms over those evaluation episodes
+  (:class:`pmdc.evaluation.Evaluation`);
 * ``summary.json``: once finished, a deterministic evaluation over ``eval_episodes`` episodes.
+  It is written last, so a run directory with a ``summary.json`` is a finished run.
 
 Runs are deterministic on the CPU for a given seed: episode ``k`` resets the environment and the
 channel with a seed drawn from ``(seed, k)``, and the learner's generator is checkpointed, so a
@@ -35,20 +38,31 @@ import torch
 import pmdc
 from pmdc.delays import PRESETS
 from pmdc.dynamics import EnsembleDynamics
+from pmdc.evaluation import episode_seed, evaluate
 from pmdc.make import METHODS, make_env
+from pmdc.rundir import (
+    CHECKPOINT,
+    CONFIG,
+    EVALUATION,
+    METRICS,
+    SUMMARY,
+    atomic_write_json,
+    atomic_write_text,
+)
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
 from pmdc.validation import check_integer
 
 #: Settings a resumed run may change: they do not alter what is learnt.
 RESUMABLE_CHANGES = ("steps", "checkpoint_every", "eval_episodes")
 
-METRICS = [
+METRIC_COLUMNS = [
     "episode",
     "env_steps",
     "episode_reward",
     "mean_tracking_error",
     "wall_time",
     "model_evaluations",
+    "ensemble_variance",
 ]
 
 
@@ -101,16 +115,6 @@ class RunConfig:
         return {**dataclasses.asdict(self), "sac": dataclasses.asdict(self.sac)}
 
 
-def _episode_seed(seed: int, episode: int) -> int:
-    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    temporary = path.with_suffix(path.suffix + ".tmp")
-    temporary.write_text(text)
-    os.replace(temporary, path)
-
-
 class _Progress:
     """A tqdm bar with steps/s, the latest episode reward and the ETA; silent off a terminal."""
 
@@ -131,7 +135,7 @@ class _Progress:
 
 def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | None:
     """Check the run directory before any work; the checkpoint to resume from, if any."""
-    config_path, checkpoint_path = out / "config.json", out / "checkpoints" / "latest.pt"
+    config_path, checkpoint_path = out / CONFIG, out / CHECKPOINT
     if config_path.exists():
         saved = json.loads(config_path.read_text())
         if not resume:
@@ -176,8 +180,9 @@ def train(
     checkpoint = _prepare(config, out, resume)
     torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
     torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-    _atomic_write(out / "config.json", json.dumps(config.as_dict(), indent=2))
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / CONFIG, config.as_dict())  # first: the directory is now a run's
+    (out / CHECKPOINT).parent.mkdir(exist_ok=True)
 
     env = make_env(config.env_id, delay=config.delay, method=config.method, seed=config.seed)
     obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]  # type: ignore[index]
@@ -189,7 +194,7 @@ def train(
         if isinstance(model, EnsembleDynamics):
             model.load_state_dict(checkpoint["dynamics"])
         steps, episode, wall_offset = checkpoint["steps"], checkpoint["episode"], checkpoint["wall"]
-    _truncate_metrics(out / "metrics.csv", episode)
+    _truncate_metrics(out / METRICS, episode)
 
     from torch.utils.tensorboard import SummaryWriter
 
@@ -206,13 +211,13 @@ def train(
             "episode": episode,
             "wall": time.perf_counter() - start,
         }
-        path = out / "checkpoints" / "latest.pt"
+        path = out / CHECKPOINT
         torch.save(state, path.with_suffix(".tmp"))
         os.replace(path.with_suffix(".tmp"), path)
 
     try:
-        with (out / "metrics.csv").open("a", newline="") as metrics_file:
-            metrics = csv.DictWriter(metrics_file, fieldnames=METRICS)
+        with (out / METRICS).open("a", newline="") as metrics_file:
+            metrics = csv.DictWriter(metrics_file, fieldnames=METRIC_COLUMNS)
             if metrics_file.tell() == 0:
                 metrics.writeheader()
             while steps < config.steps:
@@ -235,13 +240,14 @@ def train(
         bar.close()
         writer.close()
 
-    summary = {
-        "steps": steps,
-        "episodes": episode,
-        "wall_time": time.perf_counter() - start,
-        **evaluate(env, agent, config.eval_episodes, config.seed),
-    }
-    _atomic_write(out / "summary.json", json.dumps(summary, indent=2))
+    wall_time = time.perf_counter() - start
+    evaluation = evaluate(
+        env, lambda obs: agent.act(obs, deterministic=True), config.eval_episodes, config.seed
+    )
+    evaluation.save(out / EVALUATION)
+    summary = {"steps": steps, "episodes": episode, "wall_time": wall_time}
+    summary.update(evaluation.summary())
+    atomic_write_json(out / SUMMARY, summary)
     env.close()
     return summary
 
@@ -251,7 +257,7 @@ def _truncate_metrics(path: Path, episodes: int) -> None:
     if not path.exists():
         return
     lines = path.read_text().splitlines(keepends=True)
-    _atomic_write(path, "".join(lines[: episodes + 1]))
+    atomic_write_text(path, "".join(lines[: episodes + 1]))
 
 
 def run_episode(
@@ -263,8 +269,8 @@ def run_episode(
     ``gradient_steps`` updates every ``train_freq`` steps. ``steps`` counts the run's steps
     before this episode.
     """
-    observation, info = env.reset(seed=_episode_seed(seed, episode))
-    total_reward, errors, losses = 0.0, [], {}
+    observation, info = env.reset(seed=episode_seed(seed, episode))
+    total_reward, errors, variances, losses = 0.0, [], [], {}
     done = False
     while not done:
         if steps < sac.learning_starts:
@@ -278,6 +284,8 @@ def run_episode(
         total_reward += float(reward)
         if "environment_info" in info:
             errors.append(info["environment_info"]["tracking_error"])
+        if "ensemble_variance" in info:
+            variances.append(info["ensemble_variance"])
         if steps >= sac.learning_starts and steps % sac.train_freq == 0:
             for _ in range(sac.gradient_steps):
                 losses = agent.update()
@@ -288,34 +296,7 @@ def run_episode(
         "episode_reward": round(total_reward, 6),
         "mean_tracking_error": round(float(np.mean(errors)), 6),
         "model_evaluations": info.get("model_evaluations", 0),
+        # Fig. 2: the members' spread over the episode's predictions (PMDC methods only).
+        "ensemble_variance": f"{np.mean(variances):.6g}" if variances else "",
     }
     return row, losses
-
-
-def evaluate(env: Any, agent: SAC, episodes: int, seed: int) -> dict[str, Any]:
-    """The deterministic policy over ``episodes`` held-out episodes, with a frozen model.
-
-    The figure of the paper's Table II: the mean ± std of the per-step reward, measured at the
-    environment (``-tracking_error``, eq. 5), whatever the agent's view rewards.
-    """
-    learning = getattr(env, "learn", None)
-    if learning is not None:
-        env.learn = False
-    rewards = []
-    for episode in range(episodes):
-        observation, _ = env.reset(seed=_episode_seed(seed + 1_000_003, episode))
-        done = False
-        while not done:
-            observation, _, terminated, truncated, info = env.step(
-                agent.act(observation, deterministic=True)
-            )
-            if "environment_info" in info:
-                rewards.append(-info["environment_info"]["tracking_error"])
-            done = terminated or truncated
-    if learning is not None:
-        env.learn = learning
-    return {
-        "eval_episodes": episodes,
-        "eval_reward_mean": float(np.mean(rewards)),
-        "eval_reward_std": float(np.std(rewards)),
-    }

@@ -151,6 +151,11 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         Args:
             action: the gain pair in ``[-1, 1]^2`` (values outside are clipped), mapped onto
                 ``[0, kp_max] x [0, kd_max]``.
+
+        Returns:
+            The observation, the reward ``-tracking_error`` and ``info``: ``tracking_error``
+            (m), the true ``remote_position`` and ``local_position`` (m), the applied ``kp``
+            and ``kd``, ``operator_success`` and the PD law's ``remote_action``.
         """
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,):
@@ -218,6 +223,8 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         local_position, _ = self._arm_state("local")
         return {
             "tracking_error": float(np.linalg.norm(remote_position - local_position)),
+            "remote_position": remote_position,
+            "local_position": local_position,
             "kp": float(gains[0]),
             "kd": float(gains[1]),
             "operator_success": self._operator_success(),

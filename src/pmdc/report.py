@@ -1,0 +1,577 @@
+"""``pmdc report``: the paper's Tables I and II and Figs. 2 and 3, from a sweep's run directories.
+
+The report reads only what runs wrote (``summary.json``, ``metrics.csv``, ``evaluation.npz``)
+and the sweep's ``sweep.json``, which says what was asked for. A run without a ``summary.json``
+is unfinished: it is listed, never averaged, and every cell says how many seeds it holds, so a
+partial sweep gives a partial report rather than a wrong one.
+
+Figures of merit, measured at the environment whatever a method's view rewards:
+
+* Table II: the per-step reward ``-||x_R - x_L||`` (m) over the held-out evaluation episodes,
+  mean ± std pooled over the seeds' episodes (the paper's form), and the interquartile mean of
+  the seeds' means with a 95% stratified-bootstrap confidence interval (rliable).
+* Table I: training wall time, scaled to 80k steps, and model evaluations per episode.
+* Fig. 3 (a–f): ``-mean_tracking_error`` per training episode against environment steps, the
+  mean over seeds with a 95% confidence band (Student's t over seeds).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import platform
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pmdc.evaluation import Evaluation
+from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_write_text
+from pmdc.sweep import ERROR_FILE, Grid, load_sweep
+
+REPORT_FILE = "REPORT.md"
+TABLE_I_STEPS = 80_000
+
+LABELS = {
+    "pmdc": "PMDC (SBSP)",
+    "pmdc-absp": "PMDC-ABSP",
+    "asac": "A-SAC",
+    "sac": "SAC",
+    "pd": "fixed-gain PD, grid-tuned",
+}
+#: The paper's delay labels (10 ms per step), for the column headings.
+DELAY_LABELS = {
+    "none": "no delay",
+    "paper-90-130": "90-130 ms",
+    "paper-170-210": "170-210 ms",
+    "paper-250-290": "250-290 ms",
+}
+#: The paper's Table I (s per 80k steps on an RTX 3080, mean of 3 runs), as published.
+PAPER_TABLE_I = {
+    "pmdc-absp": {"paper-90-130": 2122, "paper-170-210": 2808, "paper-250-290": 3504},
+    "pmdc": {"paper-90-130": 1538, "paper-170-210": 1560, "paper-250-290": 1577},
+    "asac": {"paper-90-130": 1451, "paper-170-210": 1461, "paper-250-290": 1477},
+    "sac": {"paper-90-130": 1477, "paper-170-210": 1450, "paper-250-290": 1457},
+}
+#: The paper's Table II (reward over the final training episode, mean ± std), as published.
+PAPER_TABLE_II = {
+    "pmdc": {
+        "paper-90-130": "-0.030 ± 0.013",
+        "paper-170-210": "-0.038 ± 0.020",
+        "paper-250-290": "-0.043 ± 0.031",
+    },
+    "asac": {
+        "paper-90-130": "-0.034 ± 0.018",
+        "paper-170-210": "-0.034 ± 0.012",
+        "paper-250-290": "-0.15 ± 0.17",
+    },
+    "sac": {
+        "paper-90-130": "-0.053 ± 0.14",
+        "paper-170-210": "-0.24 ± 0.33",
+        "paper-250-290": "-0.25 ± 0.31",
+    },
+}
+#: Model evaluations per episode the paper states (alpha + T and alpha x T, T = 50).
+PAPER_EVALUATIONS = {
+    "pmdc": {"paper-90-130": 58, "paper-170-210": 66, "paper-250-290": 74},
+    "pmdc-absp": {"paper-90-130": 400, "paper-170-210": 800, "paper-250-290": 1200},
+}
+
+
+@dataclass
+class Run:
+    """One expected run of the sweep and what its directory holds."""
+
+    method: str
+    delay: str
+    seed: int
+    directory: Path
+    status: str  # finished, unfinished, failed or missing
+    summary: dict[str, Any] = field(default_factory=dict)
+    metrics: list[dict[str, str]] = field(default_factory=list)
+
+    @property
+    def steps_done(self) -> int:
+        """Agent steps recorded in ``metrics.csv`` so far."""
+        return int(self.metrics[-1]["env_steps"]) if self.metrics else 0
+
+
+def _read_metrics(path: Path) -> list[dict[str, str]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as file:
+        rows = list(csv.DictReader(file))
+    # A run killed mid-write may leave a torn last row: keep whole rows only.
+    return [row for row in rows if None not in row.values() and row.get("env_steps")]
+
+
+def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
+    """The sweep's grid, its seeds and every run it asked for, with what each has written.
+
+    Raises:
+        ValueError: if ``directory`` is not a sweep directory.
+    """
+    import json
+
+    directory = Path(directory)
+    if not (directory / "sweep.json").is_file():
+        raise ValueError(
+            f"directory {str(directory)!r} is not a sweep directory (no sweep.json); "
+            "`pmdc reproduce` makes one"
+        )
+    grid, seeds = load_sweep(directory)
+    runs = []
+    for job in grid.jobs(seeds):
+        method, delay, seed = job.name.split("/")
+        run = directory / job.name
+        if (run / SUMMARY).is_file():
+            status = "finished"
+        elif (run / ERROR_FILE).is_file():
+            status = "failed"
+        elif (run / CONFIG).is_file():
+            status = "unfinished"
+        else:
+            status = "missing"
+        runs.append(
+            Run(
+                method=method,
+                delay=delay,
+                seed=int(seed.removeprefix("seed-")),
+                directory=run,
+                status=status,
+                summary=json.loads((run / SUMMARY).read_text()) if status == "finished" else {},
+                metrics=_read_metrics(run / METRICS),
+            )
+        )
+    return grid, seeds, runs
+
+
+class _Cells:
+    """The finished runs of each (method, delay) and the number of seeds asked for."""
+
+    def __init__(self, runs: Sequence[Run], seeds: int) -> None:
+        self.seeds = seeds
+        self.finished: dict[tuple[str, str], list[Run]] = {}
+        for run in runs:
+            self.finished.setdefault((run.method, run.delay), [])
+            if run.status == "finished":
+                self.finished[(run.method, run.delay)].append(run)
+
+    def get(self, method: str, delay: str) -> list[Run]:
+        return self.finished.get((method, delay), [])
+
+    def count(self, method: str, delay: str) -> str:
+        """`` (k/N seeds)`` when a cell holds fewer seeds than asked for, else nothing."""
+        done = len(self.get(method, delay))
+        return "" if done == self.seeds else f" ({done}/{self.seeds} seeds)"
+
+
+def pooled_reward(runs: Sequence[Run]) -> tuple[float, float]:
+    """Mean and std of the per-step reward pooled over the runs' evaluation steps.
+
+    Every run evaluates the same number of steps, so the pooled variance is the mean of the
+    runs' variances plus the variance of their means.
+    """
+    means = np.array([run.summary["eval_reward_mean"] for run in runs])
+    stds = np.array([run.summary["eval_reward_std"] for run in runs])
+    return float(means.mean()), float(np.sqrt(np.mean(stds**2) + means.var()))
+
+
+def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, float]:
+    """Interquartile mean of ``scores`` (one per seed) and its 95% bootstrap interval."""
+    import warnings
+
+    from rliable import library, metrics
+
+    with warnings.catch_warnings():  # arch warns that RandomState is deprecated
+        warnings.simplefilter("ignore", FutureWarning)
+        point, interval = library.get_interval_estimates(
+            {"scores": np.asarray(scores, dtype=np.float64)[:, None]},
+            lambda x: np.array([metrics.aggregate_iqm(x)]),
+            reps=2_000,
+            random_state=np.random.RandomState(seed),
+        )
+    return (
+        float(point["scores"][0]),
+        float(interval["scores"][0, 0]),
+        float(interval["scores"][1, 0]),
+    )
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+def _wall_times(runs: Sequence[Run]) -> float:
+    """Mean training wall time of ``runs``, scaled to 80k steps."""
+    return float(
+        np.mean([run.summary["wall_time"] * TABLE_I_STEPS / run.summary["steps"] for run in runs])
+    )
+
+
+def table_i(grid: Grid, cells: _Cells) -> list[str]:
+    """Wall time per 80k steps and the ratios between methods, beside the paper's; evaluations."""
+    labels = [DELAY_LABELS.get(delay, delay) for delay in grid.delays]
+    header = [
+        "method",
+        *(f"{label}: ours" for label in labels),
+        *(f"{label}: paper" for label in labels),
+    ]
+    methods = [m for m in ("pmdc-absp", "pmdc", "asac", "sac") if m in grid.methods]
+    wall: dict[tuple[str, str], float] = {}
+    rows = []
+    for method in methods:
+        ours, paper = [], []
+        for delay in grid.delays:
+            runs = cells.get(method, delay)
+            if runs:
+                wall[(method, delay)] = _wall_times(runs)
+                ours.append(f"{wall[(method, delay)]:.0f} s{cells.count(method, delay)}")
+            else:
+                ours.append("no run finished")
+            paper.append(
+                f"{PAPER_TABLE_I[method][delay]} s" if delay in PAPER_TABLE_I[method] else "–"
+            )
+        rows.append([LABELS[method], *ours, *paper])
+    for top, bottom in (("pmdc", "sac"), ("pmdc-absp", "pmdc")):
+        if top not in methods or bottom not in methods:
+            continue
+        ours, paper = [], []
+        for delay in grid.delays:
+            known = (top, delay) in wall and (bottom, delay) in wall
+            ours.append(f"{wall[(top, delay)] / wall[(bottom, delay)]:.2f}" if known else "–")
+            numerator, denominator = PAPER_TABLE_I[top].get(delay), PAPER_TABLE_I[bottom].get(delay)
+            paper.append(f"{numerator / denominator:.2f}" if numerator and denominator else "–")
+        rows.append([f"ratio {LABELS[top]} / {LABELS[bottom]}", *ours, *paper])
+    lines = _table(header, rows)
+    evaluation_rows = []
+    for method in (m for m in methods if m.startswith("pmdc")):
+        cell = []
+        for delay in grid.delays:
+            runs = [run for run in cells.get(method, delay) if run.metrics]
+            per_episode = [
+                np.mean([float(row["model_evaluations"]) for row in run.metrics]) for run in runs
+            ]
+            stated = PAPER_EVALUATIONS[method].get(delay, "–")
+            cell.append(f"{np.mean(per_episode):.0f} ({stated})" if runs else f"– ({stated})")
+        evaluation_rows.append([LABELS[method], *cell])
+    if evaluation_rows:
+        lines += [
+            "",
+            "Model evaluations per episode, ours (the paper's α + T and α·T in brackets). Ours "
+            "also count the reset's rollout and the steps until the episode's last observation "
+            "arrives:",
+            "",
+            *_table(["method", *labels], evaluation_rows),
+        ]
+    return lines
+
+
+def _row_methods(grid: Grid) -> list[str]:
+    order = ("pmdc", "pmdc-absp", "asac", "sac")
+    return [method for method in order if method in grid.methods] + (
+        ["pd"] if grid.pd_kp_grid else []
+    )
+
+
+def _columns(grid: Grid) -> list[str]:
+    return list(grid.delays) + (["none"] if grid.delay_free_reference else [])
+
+
+def table_ii(grid: Grid, cells: _Cells) -> tuple[list[str], list[str]]:
+    """Final performance: mean ± std as the paper reports it, and the IQM with its 95% CI."""
+    columns = _columns(grid)
+    labels = [DELAY_LABELS.get(delay, delay) for delay in columns]
+    paper_rows, iqm_rows = [], []
+    for method in _row_methods(grid):
+        paper_row, iqm_row = [LABELS[method]], [LABELS[method]]
+        for delay in columns:
+            runs = cells.get(method, delay)
+            if not runs:
+                expected = (method, delay) in cells.finished
+                paper_row.append("no run finished" if expected else "–")
+                iqm_row.append("no run finished" if expected else "–")
+                continue
+            mean, std = pooled_reward(runs)
+            iqm, low, high = iqm_interval([run.summary["eval_reward_mean"] for run in runs])
+            paper_row.append(f"{mean:.4f} ± {std:.4f}{cells.count(method, delay)}")
+            iqm_row.append(f"{iqm:.4f} [{low:.4f}, {high:.4f}]{cells.count(method, delay)}")
+        paper_rows.append(paper_row)
+        iqm_rows.append(iqm_row)
+    published = [
+        [LABELS[method]] + [PAPER_TABLE_II[method].get(delay, "–") for delay in grid.delays]
+        for method in ("pmdc", "asac", "sac")
+    ]
+    lines = _table(["method", *labels], paper_rows)
+    lines += ["", "The paper's Table II, as published:", ""]
+    lines += _table(["method", *[DELAY_LABELS.get(d, d) for d in grid.delays]], published)
+    return lines, _table(["method", *labels], iqm_rows)
+
+
+def _curve(run: Run, edges: np.ndarray) -> np.ndarray:
+    """``-mean_tracking_error`` averaged within each step bin (NaN where a bin is empty)."""
+    steps = np.array([float(row["env_steps"]) for row in run.metrics])
+    reward = -np.array([float(row["mean_tracking_error"]) for row in run.metrics])
+    index = np.digitize(steps, edges[1:-1])
+    return np.array(
+        [reward[index == k].mean() if np.any(index == k) else np.nan for k in range(len(edges) - 1)]
+    )
+
+
+def _step_bins(steps: int, episode_steps: int = 50) -> np.ndarray:
+    """Edges of up to 40 bins over ``steps``, each at least five episodes wide."""
+    count = int(np.clip(steps // (5 * episode_steps), 1, 40))
+    return np.linspace(0, steps, count + 1)
+
+
+def _mean_band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over seeds (rows) and the half-width of its 95% t interval (0 for one seed)."""
+    import warnings
+
+    from scipy import stats
+
+    count = curves.shape[0]
+    with warnings.catch_warnings():  # a step bin without an episode end is NaN, not an error
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(curves, axis=0)
+        if count < 2:
+            return mean, np.zeros_like(mean)
+        spread = np.nanstd(curves, axis=0, ddof=1)
+    return mean, stats.t.ppf(0.975, count - 1) * spread / np.sqrt(count)
+
+
+def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
+    """Fig. 3 (a–c) SBSP vs ABSP and (d–f) PMDC vs A-SAC vs SAC, per delay; False if empty."""
+    import matplotlib.pyplot as plt
+
+    panels = [("pmdc", "pmdc-absp"), ("pmdc", "asac", "sac")]
+    edges = _step_bins(grid.steps)
+    centres = (edges[:-1] + edges[1:]) / 2
+    figure, axes = plt.subplots(
+        2, len(grid.delays), figsize=(4.2 * len(grid.delays), 6.5), squeeze=False
+    )
+    drawn = False
+    for row, methods in enumerate(panels):
+        for column, delay in enumerate(grid.delays):
+            axis = axes[row][column]
+            letter = "abcdefghi"[row * len(grid.delays) + column] if len(grid.delays) == 3 else ""
+            axis.set_title(f"({letter}) {DELAY_LABELS.get(delay, delay)}" if letter else delay)
+            for method in methods:
+                runs = [run for run in cells.get(method, delay) if run.metrics]
+                if not runs:
+                    continue
+                mean, half = _mean_band(np.array([_curve(run, edges) for run in runs]))
+                label = f"{LABELS[method]} (n={len(runs)})"
+                line = axis.plot(
+                    centres, mean, marker="." if len(centres) < 20 else "", label=label
+                )[0]
+                axis.fill_between(
+                    centres, mean - half, mean + half, color=line.get_color(), alpha=0.2
+                )
+                drawn = True
+            pd = cells.get("pd", delay)
+            if row == 1 and pd:
+                axis.axhline(pooled_reward(pd)[0], color="grey", linestyle="--", label=LABELS["pd"])
+            axis.set_xlabel("environment steps")
+            axis.set_ylabel("reward per step (m)")
+            axis.grid(alpha=0.3)
+            if axis.get_legend_handles_labels()[0]:
+                axis.legend(fontsize=7)
+    figure.suptitle("Training curves: -tracking error per episode, mean over seeds, 95% band")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return drawn
+
+
+def figure_trajectories(grid: Grid, cells: _Cells, path: Path) -> bool:
+    """Fig. 3 (g–i): the best of the test episodes of each method under the largest delay."""
+    import matplotlib.pyplot as plt
+
+    delay = grid.delays[-1]
+    methods = [m for m in ("pmdc", "asac", "sac") if m in grid.methods]
+    figure, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.6), squeeze=False)
+    drawn = False
+    for column, method in enumerate(methods):
+        axis = axes[0][column]
+        runs = [run for run in cells.get(method, delay) if (run.directory / EVALUATION).is_file()]
+        axis.set_title(f"({'ghi'[column]}) {LABELS[method]}, {DELAY_LABELS.get(delay, delay)}")
+        if not runs:
+            axis.text(0.5, 0.5, "no finished run", ha="center", transform=axis.transAxes)
+            continue
+        run = min(runs, key=lambda run: run.seed)
+        evaluation = Evaluation.load(run.directory / EVALUATION)
+        best = evaluation.best_episode()
+        for k, (coordinate, colour) in enumerate(zip("xyz", ("C0", "C1", "C2"), strict=True)):
+            axis.plot(
+                evaluation.local_positions[best, :, k],
+                color=colour,
+                linestyle="--",
+                label=f"operator {coordinate}",
+            )
+            axis.plot(
+                evaluation.remote_positions[best, :, k], color=colour, label=f"remote {coordinate}"
+            )
+        reward = evaluation.rewards[best].mean()
+        axis.set_xlabel(f"step (seed {run.seed}, episode {best}, reward {reward:.4f} m)")
+        axis.set_ylabel("position (m)")
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=6, ncol=2)
+        drawn = True
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return drawn
+
+
+def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
+    """Fig. 2: the ensemble's variance per episode over the first quarter of training."""
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6, 3.8))
+    edges = _step_bins(grid.steps // 4)
+    centres = (edges[:-1] + edges[1:]) / 2
+    drawn = False
+    for delay in grid.delays:
+        curves = []
+        for run in cells.get("pmdc", delay):
+            rows = [row for row in run.metrics if row.get("ensemble_variance")]
+            if not rows:
+                continue
+            steps = np.array([float(row["env_steps"]) for row in rows])
+            variance = np.array([float(row["ensemble_variance"]) for row in rows])
+            index = np.digitize(steps, edges[1:-1])
+            curves.append(
+                [
+                    variance[index == k].mean() if np.any(index == k) else np.nan
+                    for k in range(len(centres))
+                ]
+            )
+        if curves:
+            mean, half = _mean_band(np.array(curves))
+            line = axis.plot(
+                centres, mean, label=f"{DELAY_LABELS.get(delay, delay)} (n={len(curves)})"
+            )[0]
+            axis.fill_between(
+                centres,
+                np.maximum(mean - half, 1e-12),
+                mean + half,
+                color=line.get_color(),
+                alpha=0.2,
+            )
+            drawn = True
+    axis.set_yscale("log")
+    axis.set_xlabel("environment steps")
+    axis.set_ylabel("ensemble variance per prediction")
+    axis.set_title("Fig. 2: PMDC ensemble variance over the initial training period")
+    axis.grid(alpha=0.3)
+    if drawn:
+        axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return drawn
+
+
+def _machine() -> str:
+    model = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    return (
+        f"{model}, {os.cpu_count()} logical CPUs, {platform.system()}, "
+        f"Python {platform.python_version()}"
+    )
+
+
+def write_report(directory: str | os.PathLike[str]) -> Path:
+    """Write ``REPORT.md`` and its PNG figures into the sweep ``directory``; the report's path.
+
+    Raises:
+        ValueError: if ``directory`` is not a sweep directory.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    directory = Path(directory)
+    grid, seeds, runs = collect(directory)
+    cells = _Cells(runs, seeds)
+    finished = [run for run in runs if run.status == "finished"]
+    lines = [
+        f"# Reproduction report: grid `{grid.name}`",
+        "",
+        f"System `{grid.env_id}`, {grid.steps} steps per learned run, SAC preset `{grid.preset}`, "
+        f"{seeds} seeds, {grid.eval_episodes} evaluation episodes per run. "
+        f"Machine: {_machine()}.",
+        "",
+        f"**{len(finished)} of {len(runs)} runs finished.** Their training wall time adds up to "
+        f"{sum(run.summary['wall_time'] for run in finished) / 3600:.2f} h of one core each "
+        "(runs share the machine's cores, one run per core).",
+        "",
+    ]
+    absent = [run for run in runs if run.status != "finished"]
+    if absent:
+        lines += ["## Not in the tables", ""]
+        lines += [
+            f"- `{run.directory.relative_to(directory)}`: {run.status}"
+            + (f" ({run.steps_done} steps so far)" if run.status == "unfinished" else "")
+            for run in absent
+        ]
+        lines += ["", "Rerun the same `pmdc reproduce` command to finish them.", ""]
+    figures = {
+        "fig3_training.png": figure_training,
+        "fig3_trajectories.png": figure_trajectories,
+        "fig2_variance.png": figure_variance,
+    }
+    drawn = {name: make(grid, cells, directory / name) for name, make in figures.items()}
+    paper, iqm = table_ii(grid, cells)
+    lines += [
+        "## Training curves (Fig. 3 a–f)",
+        "",
+        "Reward per step measured at the environment (−tracking error, m) per training episode; "
+        "mean over seeds with a 95% confidence band; the grey line is the grid-tuned fixed PD.",
+        "",
+        "![training curves](fig3_training.png)" if drawn["fig3_training.png"] else "No curve yet.",
+        "",
+        "## Table II: final performance",
+        "",
+        "Per-step reward (m) over the held-out evaluation episodes of each finished run, "
+        "mean ± std pooled over seeds (the paper's form):",
+        "",
+        *paper,
+        "",
+        "Interquartile mean over seeds of each run's mean reward, with its 95% stratified "
+        "bootstrap confidence interval (rliable):",
+        "",
+        *iqm,
+        "",
+        "## Table I: wall time",
+        "",
+        "Training wall time per run, scaled to 80k steps (ours: this machine's CPU, one core "
+        "per run; the paper: an RTX 3080), and the ratios between methods, which do not "
+        "depend on the hardware:",
+        "",
+        *table_i(grid, cells),
+        "",
+        "## Best test trajectories (Fig. 3 g–i)",
+        "",
+        "Operator (dashed) and remote (solid) end effector over the best of the evaluation "
+        "episodes of the lowest finished seed.",
+        "",
+        "![trajectories](fig3_trajectories.png)" if drawn["fig3_trajectories.png"] else "None yet.",
+        "",
+        "## Ensemble variance (Fig. 2)",
+        "",
+        "![ensemble variance](fig2_variance.png)" if drawn["fig2_variance.png"] else "None yet.",
+        "",
+    ]
+    path = directory / REPORT_FILE
+    atomic_write_text(path, "\n".join(lines))
+    return path

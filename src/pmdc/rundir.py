@@ -1,0 +1,37 @@
+"""The run directory's layout, and the one way its files are written: whole or not at all.
+
+Every file a reader relies on is written to a temporary name and renamed (an atomic step on a
+POSIX file system), except ``metrics.csv``, which is appended a row at a time and cut back to
+the last checkpoint on resume. ``summary.json`` is written last: it marks a finished run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+CONFIG = "config.json"
+METRICS = "metrics.csv"
+EVALUATION = "evaluation.npz"
+SUMMARY = "summary.json"
+CHECKPOINT = Path("checkpoints") / "latest.pt"
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed over it."""
+    path = Path(path)
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+def atomic_write_json(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as indented JSON, atomically."""
+    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+
+
+def is_finished(run: str | os.PathLike[str]) -> bool:
+    """Whether ``run`` holds a finished run (its ``summary.json``)."""
+    return (Path(run) / SUMMARY).is_file()

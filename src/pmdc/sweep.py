@@ -1,0 +1,387 @@
+"""A grid of runs, on a local pool of processes or on Ray, resumable at any moment.
+
+A sweep directory holds ``sweep.json`` (the grid and the seeds asked for) and one run directory
+per job, named ``<method>/<delay>/seed-<s>``. Running a sweep again skips the finished runs
+(those with a ``summary.json``) and resumes the others from their checkpoints, so a sweep killed
+at any moment loses at most each run's work since its last checkpoint. Every job runs in its own
+process with one intra-op thread.
+
+The ``paper`` grid is the paper's experiment (Tables I and II, Fig. 3): SAC, A-SAC, PMDC and
+PMDC-ABSP under the three delay presets for 80k steps, plus two reference rows the paper lacks,
+the grid-tuned fixed-gain PD under each preset and SAC without delay.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import os
+import signal
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pmdc
+from pmdc.baseline import KD_GRID, KP_GRID, FixedGainRunConfig, run_fixed_gains
+from pmdc.delays import PRESETS
+from pmdc.make import METHODS
+from pmdc.rundir import atomic_write_json, is_finished
+from pmdc.sac import SAC_PRESETS
+from pmdc.train import RunConfig
+from pmdc.validation import check_integer
+
+SWEEP_FILE = "sweep.json"
+ERROR_FILE = "error.txt"
+BACKENDS = ("local", "ray")
+PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Grid:
+    """What a sweep runs: every method under every delay, for each seed, plus reference rows.
+
+    Attributes:
+        name: how ``pmdc reproduce --grid`` calls it.
+        env_id: the local-remote system.
+        methods: the learned methods, each run under every delay.
+        delays: delay presets.
+        steps: agent steps per learned run.
+        preset: SAC hyper-parameters (``paper`` or ``quick``).
+        checkpoint_every: steps between a run's checkpoints.
+        eval_episodes: held-out evaluation episodes per run.
+        seeds: seeds ``0 .. seeds-1`` unless the caller asks for another number.
+        delay_free_reference: also train the first method without delay.
+        pd_kp_grid: the fixed-gain PD row's Kp values (no PD row when empty).
+        pd_kd_grid: its Kd values.
+        pd_tuning_episodes: its episodes per grid point.
+    """
+
+    name: str
+    env_id: str = "pmdc/LocalRemotePush-v0"
+    methods: tuple[str, ...] = ("sac", "asac", "pmdc", "pmdc-absp")
+    delays: tuple[str, ...] = PAPER_DELAYS
+    steps: int = 80_000
+    preset: str = "paper"
+    checkpoint_every: int = 10_000
+    eval_episodes: int = 10
+    seeds: int = 5
+    delay_free_reference: bool = True
+    pd_kp_grid: tuple[float, ...] = KP_GRID
+    pd_kd_grid: tuple[float, ...] = KD_GRID
+    pd_tuning_episodes: int = 5
+
+    def __post_init__(self) -> None:
+        for name, values, allowed in (
+            ("methods", self.methods, METHODS),
+            ("delays", self.delays, tuple(PRESETS)),
+        ):
+            unknown = [value for value in values if value not in allowed]
+            if unknown or not values:
+                raise ValueError(
+                    f"{name} must be a non-empty subset of {list(allowed)}, got {unknown}"
+                )
+        if self.env_id not in pmdc.ENV_IDS:
+            raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
+        if self.preset not in SAC_PRESETS:
+            raise ValueError(f"preset must be one of {list(SAC_PRESETS)}, got {self.preset!r}")
+        for name in ("steps", "checkpoint_every", "eval_episodes", "seeds", "pd_tuning_episodes"):
+            check_integer(name, getattr(self, name), minimum=1)
+
+    def jobs(self, seeds: int | None = None) -> list[Job]:
+        """Every run of the grid, seed by seed, so that an interrupted sweep has whole seeds."""
+        seeds = self.seeds if seeds is None else check_integer("seeds", seeds, minimum=1)
+        jobs = []
+        for seed in range(seeds):
+            if self.pd_kp_grid:
+                for delay in self.delays:
+                    pd = FixedGainRunConfig(
+                        delay=delay,
+                        seed=seed,
+                        env_id=self.env_id,
+                        kp_grid=self.pd_kp_grid,
+                        kd_grid=self.pd_kd_grid,
+                        tuning_episodes=self.pd_tuning_episodes,
+                        eval_episodes=self.eval_episodes,
+                    )
+                    jobs.append(Job(f"pd/{delay}/seed-{seed}", pd))
+            cells = [(method, delay) for method in self.methods for delay in self.delays]
+            if self.delay_free_reference:
+                cells.append((self.methods[0], "none"))
+            for method, delay in cells:
+                config = RunConfig(
+                    method=method,
+                    delay=delay,
+                    steps=self.steps,
+                    seed=seed,
+                    env_id=self.env_id,
+                    preset=self.preset,
+                    checkpoint_every=self.checkpoint_every,
+                    eval_episodes=self.eval_episodes,
+                )
+                jobs.append(Job(f"{method}/{delay}/seed-{seed}", config))
+        return jobs
+
+    def as_dict(self) -> dict[str, Any]:
+        """The grid as ``sweep.json`` stores it."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))  # tuples as JSON lists
+
+
+#: The named grids of ``pmdc reproduce``.
+GRIDS: dict[str, Grid] = {
+    "paper": Grid(name="paper"),
+    # Small enough for `make demo` (under 15 minutes on 2 cores): the same rows and columns.
+    "quick": Grid(
+        name="quick",
+        steps=3_000,
+        preset="quick",
+        checkpoint_every=1_000,
+        seeds=2,
+        pd_kp_grid=(20.0, 40.0, 60.0),
+        pd_kd_grid=(0.0, 2.5),
+        pd_tuning_episodes=3,
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep: its directory name under the sweep and its configuration."""
+
+    name: str
+    config: RunConfig | FixedGainRunConfig
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of a job: ``done`` (run now), ``skipped`` (finished before) or ``failed``."""
+
+    name: str
+    status: str
+    seconds: float = 0.0
+    error: str = ""
+
+
+def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
+    """Run (or resume) one job into ``root / job.name``; an error is recorded, not raised."""
+    from pmdc.train import train
+
+    run = Path(root) / job.name
+    if is_finished(run):
+        return Outcome(job.name, "skipped")
+    start = time.perf_counter()
+    try:
+        if isinstance(job.config, RunConfig):
+            train(job.config, run, resume=True, progress=False)
+        else:
+            run_fixed_gains(job.config, run)
+    except Exception as error:
+        run.mkdir(parents=True, exist_ok=True)
+        (run / ERROR_FILE).write_text(traceback.format_exc())
+        return Outcome(job.name, "failed", time.perf_counter() - start, f"{error}")
+    (run / ERROR_FILE).unlink(missing_ok=True)
+    return Outcome(job.name, "done", time.perf_counter() - start)
+
+
+def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -> list[Job]:
+    """Check ``out`` against ``grid`` and record the sweep; the jobs, before any work.
+
+    A sweep directory may be rerun with more seeds, never with another grid.
+
+    Raises:
+        ValueError: if ``out`` holds a sweep of another grid, or something that is not a sweep.
+    """
+    out = Path(out)
+    jobs = grid.jobs(seeds)
+    record = out / SWEEP_FILE
+    if record.exists():
+        saved = json.loads(record.read_text())
+        if saved["grid"] != grid.as_dict():
+            changed = sorted(
+                key for key, value in grid.as_dict().items() if saved["grid"].get(key) != value
+            )
+            raise ValueError(
+                f"out {str(out)!r} holds a sweep of another grid "
+                f"(differs in {', '.join(changed)}); use another directory"
+            )
+        seeds = max(saved["seeds"], seeds or grid.seeds)
+    elif out.exists() and any(out.iterdir()):
+        raise ValueError(f"out {str(out)!r} exists and is not a pmdc sweep directory")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(record, {"grid": grid.as_dict(), "seeds": seeds or grid.seeds})
+    return jobs
+
+
+def load_sweep(out: str | os.PathLike[str]) -> tuple[Grid, int]:
+    """The grid and number of seeds recorded in a sweep directory."""
+    saved = json.loads((Path(out) / SWEEP_FILE).read_text())
+    fields: dict[str, Any] = {
+        key: tuple(value) if isinstance(value, list) else value
+        for key, value in saved["grid"].items()
+    }
+    return Grid(**fields), int(saved["seeds"])
+
+
+def run_sweep(
+    grid: Grid,
+    out: str | os.PathLike[str],
+    *,
+    seeds: int | None = None,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    on_outcome: Callable[[Outcome], None] | None = None,
+) -> list[Outcome]:
+    """Run every unfinished job of ``grid`` into the sweep directory ``out``.
+
+    Args:
+        grid: what to run (:data:`GRIDS` has the named ones).
+        out: the sweep directory; created, or continued if it holds this grid already.
+        seeds: seeds ``0 .. seeds-1`` (default: the grid's).
+        backend: ``local`` (a pool of processes here) or ``ray`` (tasks on a Ray cluster, whose
+            workers must see ``out`` at the same path: a shared file system).
+        workers: parallel jobs (default: the CPU count on ``local``, the cluster's on ``ray``).
+        address: the Ray cluster to join (``ray`` only; default: start a local one).
+        on_outcome: called as each job ends.
+
+    Returns:
+        The outcome of every job, in the grid's order.
+
+    Raises:
+        ValueError: for a bad backend, worker count or sweep directory, before any job runs.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if workers is not None:
+        check_integer("workers", workers, minimum=1)
+    if address is not None and backend != "ray":
+        raise ValueError(f"address is for the ray backend only, got backend {backend!r}")
+    jobs = prepare(grid, out, seeds)
+    root = str(Path(out).resolve())
+    report = on_outcome or (lambda outcome: None)
+    outcomes: dict[str, Outcome] = {}
+    pending = []
+    for job in jobs:
+        if is_finished(Path(root) / job.name):
+            outcomes[job.name] = Outcome(job.name, "skipped")
+            report(outcomes[job.name])
+        else:
+            pending.append(job)
+    runner = _run_local if backend == "local" else _run_ray
+    for outcome in runner(pending, root, workers, address):
+        outcomes[outcome.name] = outcome
+        report(outcome)
+    return [outcomes[job.name] for job in jobs]
+
+
+def _watch_parent() -> None:
+    """Exit this worker when the process that started it is gone (killed, for instance)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _local_worker(job: Job, root: str, results: Any) -> None:
+    _watch_parent()
+    results.put(run_job(job, root))
+
+
+@contextmanager
+def _terminate_on_sigterm() -> Iterator[None]:
+    """Turn SIGTERM into ``KeyboardInterrupt`` here, so the pool stops its workers first."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run_local(
+    jobs: Sequence[Job], root: str, workers: int | None, address: str | None
+) -> Iterator[Outcome]:
+    """One process per job, ``workers`` at a time; on an interrupt, every worker is stopped."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["pmdc.train", "pmdc.baseline"])
+    results = context.Queue()
+    limit = workers or os.cpu_count() or 1
+    queue, running = list(jobs), dict[str, Any]()
+    with _terminate_on_sigterm():
+        try:
+            while queue or running:
+                while queue and len(running) < limit:
+                    job = queue.pop(0)
+                    process = context.Process(target=_local_worker, args=(job, root, results))
+                    process.start()
+                    running[job.name] = process
+                outcome = _next_result(results, running)
+                running.pop(outcome.name).join()
+                yield outcome
+        finally:
+            for process in running.values():
+                process.terminate()
+            for process in running.values():
+                process.join()
+
+
+def _next_result(results: Any, running: dict[str, Any]) -> Outcome:
+    """The next job's outcome; a worker that died without one is a failed job."""
+    import queue
+
+    while True:
+        try:
+            outcome: Outcome = results.get(timeout=0.5)
+            return outcome
+        except queue.Empty:
+            for name, process in running.items():
+                if not process.is_alive() and process.exitcode != 0:
+                    return Outcome(name, "failed", error=f"worker exited with {process.exitcode}")
+
+
+def _run_ray(
+    jobs: Sequence[Job], root: str, workers: int | None, address: str | None
+) -> Iterator[Outcome]:
+    """Each job a Ray task of one CPU; results land under ``root`` on the shared file system."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("backend 'ray' needs Ray: pip install 'pmdc[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    task = ray.remote(num_cpus=1, max_retries=0)(run_job)
+    limit = workers or len(jobs) or 1
+    queue, running = list(jobs), dict[Any, Job]()
+    try:
+        while queue or running:
+            while queue and len(running) < limit:
+                job = queue.pop(0)
+                running[task.remote(job, root)] = job
+            ready, _ = ray.wait(list(running), num_returns=1)
+            running.pop(ready[0])
+            yield ray.get(ready[0])
+    finally:
+        for reference in running:
+            ray.cancel(reference, force=True)
+        if started_here:
+            ray.shutdown()

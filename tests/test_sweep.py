@@ -1,0 +1,187 @@
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from pmdc.report import collect, write_report
+from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def tiny(**overrides: object) -> Grid:
+    settings: dict[str, object] = {
+        "env_id": POINT_MASS,
+        "steps": 120,
+        "checkpoint_every": 60,
+        "eval_episodes": 2,
+        "seeds": 2,
+        "pd_kp_grid": (30.0, 60.0),
+        "pd_kd_grid": (0.0,),
+        "pd_tuning_episodes": 1,
+    }
+    return dataclasses.replace(GRIDS["quick"], **{**settings, **overrides})  # type: ignore[arg-type]
+
+
+def run_files(root: Path) -> dict[str, str]:
+    """Each run file a report reads, with its content (wall times left out)."""
+    files = {}
+    for path in sorted(root.rglob("*")):
+        if path.name == "metrics.csv":
+            files[str(path.relative_to(root))] = "".join(
+                ",".join(cell for k, cell in enumerate(line.split(",")) if k != 4)
+                for line in path.read_text().splitlines(keepends=True)
+            )
+        elif path.name in ("config.json", "evaluation.npz"):
+            files[str(path.relative_to(root))] = path.name
+        elif path.name == "summary.json":
+            summary = json.loads(path.read_text())
+            files[str(path.relative_to(root))] = str(summary["eval_reward_mean"])
+    return files
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sweep")
+    outcomes = run_sweep(tiny(), out, workers=2)
+    assert {outcome.status for outcome in outcomes} == {"done"}
+    return out
+
+
+def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) -> None:
+    _, seeds, runs = collect(finished_sweep)
+    # 2 seeds x (3 PD rows + 4 methods x 3 delays + the delay-free SAC)
+    assert seeds == 2 and len(runs) == 2 * (3 + 12 + 1)
+    assert all(run.status == "finished" for run in runs)
+    report = write_report(finished_sweep).read_text()
+    assert "Not in the tables" not in report and "no run finished" not in report
+    for name in ("fig3_training.png", "fig3_trajectories.png", "fig2_variance.png"):
+        assert (finished_sweep / name).stat().st_size > 10_000
+        assert f"]({name})" in report
+    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC", "fixed-gain PD, grid-tuned"):
+        assert f"| {label} | -0.0" in report
+    assert "ratio PMDC (SBSP) / SAC" in report
+
+
+def test_a_second_run_skips_every_finished_run(finished_sweep: Path) -> None:
+    before = run_files(finished_sweep)
+    outcomes = run_sweep(tiny(), finished_sweep, workers=2)
+    assert {outcome.status for outcome in outcomes} == {"skipped"}
+    assert run_files(finished_sweep) == before
+
+
+def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -> None:
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    (partial / "sweep.json").write_text((finished_sweep / "sweep.json").read_text())
+    for run in ("sac/paper-90-130/seed-0", "pmdc/paper-250-290/seed-1"):
+        source, target = finished_sweep / run, partial / run
+        target.mkdir(parents=True)
+        for name in ("config.json", "metrics.csv", "summary.json", "evaluation.npz"):
+            (target / name).write_bytes((source / name).read_bytes())
+    (partial / "asac/paper-90-130/seed-0").mkdir(parents=True)
+    (partial / "asac/paper-90-130/seed-0/config.json").write_text("{}")
+    report = write_report(partial).read_text()
+    assert "**2 of 32 runs finished.**" in report
+    assert "- `asac/paper-90-130/seed-0`: unfinished (0 steps so far)" in report
+    assert "- `pmdc-absp/paper-250-290/seed-1`: missing" in report
+    assert "(1/2 seeds)" in report and "no run finished" in report
+
+
+def test_errors_come_before_any_work(finished_sweep: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"holds a sweep of another grid \(differs in steps"):
+        prepare(tiny(steps=240), finished_sweep)
+    (tmp_path / "stray.txt").write_text("not a sweep")
+    with pytest.raises(ValueError, match="is not a pmdc sweep directory"):
+        prepare(tiny(), tmp_path)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        run_sweep(tiny(), tmp_path / "new", backend="slurm")
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        run_sweep(tiny(), tmp_path / "new", workers=0)
+    with pytest.raises(ValueError, match="methods must be a non-empty subset"):
+        tiny(methods=("ppo",))
+    with pytest.raises(ValueError, match="not a sweep directory"):
+        write_report(tmp_path)
+    assert not (tmp_path / "new").exists()
+
+
+def test_more_seeds_extend_a_sweep(finished_sweep: Path, tmp_path: Path) -> None:
+    jobs = prepare(tiny(), tmp_path / "more", seeds=3)
+    assert len(jobs) == 3 * 16
+    assert json.loads((tmp_path / "more" / "sweep.json").read_text())["seeds"] == 3
+
+
+def test_a_killed_sweep_loses_no_finished_run(tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    command = [
+        sys.executable, "-m", "pmdc.cli", "reproduce", "--grid", "quick", "--env", POINT_MASS,
+        "--steps", "400", "--seeds", "1", "--workers", "1", "--out", str(out), "--no-report",
+    ]  # fmt: skip
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 120
+    while len(list(out.glob("*/*/*/summary.json"))) < 5:  # the three PD rows and two runs
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.1)
+    process.send_signal(signal.SIGKILL)  # the harshest: no handler runs in the sweep
+    process.wait()
+    time.sleep(3.0)  # the orphaned worker notices within a second that its parent is gone
+    sizes = {path: path.stat().st_size for path in out.rglob("*") if path.is_file()}
+    time.sleep(2.0)
+    assert {path: path.stat().st_size for path in out.rglob("*") if path.is_file()} == sizes
+    finished = {path: path.read_text() for path in out.glob("*/*/*/summary.json")}
+    assert len(finished) >= 5
+
+    rerun = subprocess.run(command[:-1], capture_output=True, text=True, check=True)
+    skipped = [line for line in rerun.stdout.splitlines() if line.strip().startswith("skipped")]
+    assert len(skipped) == len(finished)
+    for path, text in finished.items():
+        assert path.read_text() == text  # not recomputed
+    _, _, runs = collect(out)
+    assert all(run.status == "finished" for run in runs)
+    assert "Not in the tables" not in write_report(out).read_text()
+
+
+def test_a_terminated_sweep_stops_its_workers(tmp_path: Path) -> None:
+    out = tmp_path / "terminated"
+    command = [
+        sys.executable, "-m", "pmdc.cli", "reproduce", "--grid", "quick", "--env", POINT_MASS,
+        "--steps", "2000", "--seeds", "1", "--workers", "2", "--out", str(out), "--no-report",
+    ]  # fmt: skip
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("sac/*/*/metrics.csv")):
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.1)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130
+    assert "rerun the same command to continue" in stderr
+    sizes = {path: path.stat().st_size for path in out.rglob("*") if path.is_file()}
+    time.sleep(2.0)  # a worker still alive would go on writing its metrics
+    assert {path: path.stat().st_size for path in out.rglob("*") if path.is_file()} == sizes
+
+
+def test_the_ray_backend_writes_what_the_local_one_does(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    grid = tiny(seeds=1, delays=("paper-90-130",), methods=("sac", "pmdc"))
+    run_sweep(grid, tmp_path / "local", workers=2)
+    temporary = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # Ray's socket paths must be short
+    old_home = os.environ.get("HOME")
+    os.environ["HOME"] = temporary
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temporary, log_to_driver=False)
+        outcomes = run_sweep(grid, tmp_path / "ray", backend="ray")
+    finally:
+        ray.shutdown()
+        if old_home is not None:
+            os.environ["HOME"] = old_home
+    assert {outcome.status for outcome in outcomes} == {"done"}
+    local, remote = run_files(tmp_path / "local"), run_files(tmp_path / "ray")
+    assert local == remote and len(local) == 3 + 3 * 4  # PD: no metrics.csv
