@@ -88,10 +88,12 @@ def test_no_training_before_learning_starts() -> None:
 
 
 def test_the_numpy_prediction_path_equals_the_torch_network() -> None:
-    model = EnsembleDynamics(12, 2, seed=3, state_features=LocalRemoteEnv.model_features)
+    config = DynamicsConfig(learning_starts=10)
+    model = EnsembleDynamics(12, 2, config, seed=3, state_features=LocalRemoteEnv.model_features)
     states, actions, next_states = point_mass_transitions(2, seed=0)
     for transition in zip(states, actions, next_states, strict=True):
         model.add(*transition)
+    assert model.train_step() is not None
     state, action = states[5], actions[5]
     in_mean, in_std, out_mean, out_std = model._normalisers()
     row = torch.as_tensor(
@@ -111,3 +113,13 @@ def test_predictions_follow_the_trained_parameters() -> None:
     for _ in range(5):
         model.train_step()
     assert not np.allclose(model(np.zeros(2), np.ones(1)), before)
+
+
+def test_an_untrained_ensemble_predicts_no_change() -> None:
+    model = EnsembleDynamics(12, 2, seed=3, state_features=LocalRemoteEnv.model_features)
+    states, actions, next_states = point_mass_transitions(1, seed=0)
+    for transition in zip(states, actions, next_states, strict=True):
+        model.add(*transition)
+    assert model.train_step() is None  # fewer transitions than learning_starts
+    np.testing.assert_array_equal(model(states[5], actions[5]), states[5])
+    assert model.last_variance == 0.0

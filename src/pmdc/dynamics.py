@@ -252,7 +252,13 @@ class EnsembleDynamics:
         A single prediction is the per-step hot path of SBSP: it runs in NumPy on views of the
         networks' parameters, several times faster than PyTorch's per-operation overhead allows
         for one sample (the result is the same network, ``tests/test_dynamics.py`` checks).
+
+        Before its first gradient step the ensemble predicts no change: every member returns
+        ``state``. An untrained network's output must not reach the agent: rolled over 24
+        steps by ABSP it reached 1e20 m, and the rewards of such states made SAC diverge.
         """
+        if self.gradient_steps == 0:
+            return np.repeat(np.asarray(state, dtype=np.float64)[None, :], self.config.members, 0)
         in_mean, in_std, out_mean, out_std = (t.numpy() for t in self._normalisers())
         row = np.concatenate([self.state_features(state), action])
         x = ((row - in_mean) / in_std).astype(np.float32)[None, None, :]  # (1, 1, in)
