@@ -185,3 +185,13 @@ def test_the_ray_backend_writes_what_the_local_one_does(tmp_path: Path) -> None:
     assert {outcome.status for outcome in outcomes} == {"done"}
     local, remote = run_files(tmp_path / "local"), run_files(tmp_path / "ray")
     assert local == remote and len(local) == 3 + 3 * 4  # PD: no metrics.csv
+
+
+def test_two_sweeps_cannot_share_a_directory(finished_sweep: Path) -> None:
+    import fcntl
+
+    with (finished_sweep / ".lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(ValueError, match="is in use by another pmdc reproduce"):
+            run_sweep(tiny(), finished_sweep)
+    assert {outcome.status for outcome in run_sweep(tiny(), finished_sweep)} == {"skipped"}

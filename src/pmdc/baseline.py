@@ -151,7 +151,8 @@ def tune_fixed_gains(
 class FixedGainRunConfig:
     """The fixed-gain reference row of a sweep: gains grid-tuned under ``delay``, then evaluated.
 
-    Tuning runs ``tuning_episodes`` episodes per grid point (seeds ``seed, seed + 1, ...``);
+    Tuning runs ``tuning_episodes`` episodes per grid point (reset seeds from
+    ``seed * tuning_episodes`` on, so no two seeds share one);
     the best gains are evaluated on the held-out episodes every learned run of ``seed`` is
     evaluated on (:func:`pmdc.evaluation.evaluation_seed`), so Table II compares like with like.
 
@@ -209,7 +210,7 @@ def run_fixed_gains(config: FixedGainRunConfig, out: str | os.PathLike[str]) -> 
         config.kp_grid,
         config.kd_grid,
         episodes=config.tuning_episodes,
-        seed=config.seed,
+        seed=config.seed * config.tuning_episodes,  # disjoint tuning episodes for each seed
         delay=config.delay,
     )[0]
     env, system = _make_env(config.env_id, config.delay, None)

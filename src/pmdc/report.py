@@ -185,6 +185,10 @@ def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, 
 
     from rliable import library, metrics
 
+    # rliable's stratified bootstrap draws from NumPy's global generator, whatever random_state
+    # says: seed it here, and put it back, so a report is the same every time it is written.
+    state = np.random.get_state()  # noqa: NPY002 (rliable's own generator)
+    np.random.seed(seed)  # noqa: NPY002
     with warnings.catch_warnings():  # arch warns that RandomState is deprecated
         warnings.simplefilter("ignore", FutureWarning)
         point, interval = library.get_interval_estimates(
@@ -193,6 +197,7 @@ def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, 
             reps=2_000,
             random_state=np.random.RandomState(seed),
         )
+    np.random.set_state(state)  # noqa: NPY002
     return (
         float(point["scores"][0]),
         float(interval["scores"][0, 0]),
@@ -334,14 +339,13 @@ def _mean_band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     from scipy import stats
 
-    count = curves.shape[0]
+    count = np.sum(~np.isnan(curves), axis=0)  # seeds with data in each step bin
     with warnings.catch_warnings():  # a step bin without an episode end is NaN, not an error
         warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(curves, axis=0)
-        if count < 2:
-            return mean, np.zeros_like(mean)
         spread = np.nanstd(curves, axis=0, ddof=1)
-    return mean, stats.t.ppf(0.975, count - 1) * spread / np.sqrt(count)
+        half = stats.t.ppf(0.975, count - 1) * spread / np.sqrt(count)
+    return mean, np.where(count >= 2, half, 0.0)
 
 
 def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
@@ -383,8 +387,7 @@ def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
                 axis.legend(fontsize=7)
     figure.suptitle("Training curves: -tracking error per episode, mean over seeds, 95% band")
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    _save(figure, path)
     return drawn
 
 
@@ -394,6 +397,8 @@ def figure_trajectories(grid: Grid, cells: _Cells, path: Path) -> bool:
 
     delay = grid.delays[-1]
     methods = [m for m in ("pmdc", "asac", "sac") if m in grid.methods]
+    if not methods:
+        return False
     figure, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.6), squeeze=False)
     drawn = False
     for column, method in enumerate(methods):
@@ -423,8 +428,7 @@ def figure_trajectories(grid: Grid, cells: _Cells, path: Path) -> bool:
         axis.legend(fontsize=6, ncol=2)
         drawn = True
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    _save(figure, path)
     return drawn
 
 
@@ -472,9 +476,18 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
     if drawn:
         axis.legend(fontsize=8)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    _save(figure, path)
     return drawn
+
+
+def _save(figure: Any, path: Path) -> None:
+    """Write a figure through a temporary file, so a PNG is whole or absent."""
+    import matplotlib.pyplot as plt
+
+    temporary = path.with_name(path.name + ".tmp")
+    figure.savefig(temporary, dpi=110, format="png")
+    plt.close(figure)
+    os.replace(temporary, path)
 
 
 def _machine() -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import threading
@@ -174,6 +175,7 @@ def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
     run = Path(root) / job.name
     if is_finished(run):
         return Outcome(job.name, "skipped")
+    (run / ERROR_FILE).unlink(missing_ok=True)  # an earlier failure is being retried
     start = time.perf_counter()
     try:
         if isinstance(job.config, RunConfig):
@@ -184,7 +186,6 @@ def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
         run.mkdir(parents=True, exist_ok=True)
         (run / ERROR_FILE).write_text(traceback.format_exc())
         return Outcome(job.name, "failed", time.perf_counter() - start, f"{error}")
-    (run / ERROR_FILE).unlink(missing_ok=True)
     return Outcome(job.name, "done", time.perf_counter() - start)
 
 
@@ -210,7 +211,9 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
                 f"(differs in {', '.join(changed)}); use another directory"
             )
         seeds = max(saved["seeds"], seeds or grid.seeds)
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and (
+        not out.is_dir() or any(path.suffix != ".tmp" for path in out.iterdir())
+    ):
         raise ValueError(f"out {str(out)!r} exists and is not a pmdc sweep directory")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(record, {"grid": grid.as_dict(), "seeds": seeds or grid.seeds})
@@ -261,8 +264,40 @@ def run_sweep(
         check_integer("workers", workers, minimum=1)
     if address is not None and backend != "ray":
         raise ValueError(f"address is for the ray backend only, got backend {backend!r}")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ValueError("backend 'ray' needs Ray: pip install 'pmdc[ray]'") from None
     jobs = prepare(grid, out, seeds)
-    root = str(Path(out).resolve())
+    with _sweep_lock(Path(out)):
+        return _run_jobs(jobs, str(Path(out).resolve()), backend, workers, address, on_outcome)
+
+
+@contextmanager
+def _sweep_lock(out: Path) -> Iterator[None]:
+    """Hold ``out/.lock`` for the sweep: two sweeps must not write the same runs."""
+    import fcntl
+
+    with (out / ".lock").open("w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(
+                f"out {str(out)!r} is in use by another pmdc reproduce; wait for it or stop it"
+            ) from None
+        yield
+
+
+def _run_jobs(
+    jobs: Sequence[Job],
+    root: str,
+    backend: str,
+    workers: int | None,
+    address: str | None,
+    on_outcome: Callable[[Outcome], None] | None,
+) -> list[Outcome]:
+    """Run the unfinished ``jobs`` on ``backend``; every job's outcome, in order."""
     report = on_outcome or (lambda outcome: None)
     outcomes: dict[str, Outcome] = {}
     pending = []
@@ -291,9 +326,10 @@ def _watch_parent() -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _local_worker(job: Job, root: str, results: Any) -> None:
+def _local_worker(job: Job, root: str, connection: Any) -> None:
     _watch_parent()
-    results.put(run_job(job, root))
+    connection.send(run_job(job, root))
+    connection.close()
 
 
 @contextmanager
@@ -317,52 +353,66 @@ def _terminate_on_sigterm() -> Iterator[None]:
 def _run_local(
     jobs: Sequence[Job], root: str, workers: int | None, address: str | None
 ) -> Iterator[Outcome]:
-    """One process per job, ``workers`` at a time; on an interrupt, every worker is stopped."""
+    """One process per job, ``workers`` at a time; on an interrupt, every worker is stopped.
+
+    Each worker sends its outcome through a pipe of its own; a worker that ends without one
+    (killed, out of memory) is a failed job, recorded in its run's ``error.txt``.
+    """
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["pmdc.train", "pmdc.baseline"])
-    results = context.Queue()
-    limit = workers or os.cpu_count() or 1
-    queue, running = list(jobs), dict[str, Any]()
+    # Workers run the code loaded when the sweep began, even if the files change meanwhile.
+    context.set_forkserver_preload(["pmdc.sweep"])
+    limit = workers or len(os.sched_getaffinity(0))
+    queue = list(jobs)
+    running: dict[Any, tuple[Job, Any, Any]] = {}  # process sentinel -> (job, process, pipe)
     with _terminate_on_sigterm():
         try:
             while queue or running:
                 while queue and len(running) < limit:
                     job = queue.pop(0)
-                    process = context.Process(target=_local_worker, args=(job, root, results))
+                    reader, writer = context.Pipe(duplex=False)
+                    process = context.Process(
+                        target=_local_worker, args=(job, root, writer), daemon=True
+                    )
                     process.start()
-                    running[job.name] = process
-                outcome = _next_result(results, running)
-                running.pop(outcome.name).join()
-                yield outcome
+                    writer.close()
+                    running[process.sentinel] = (job, process, reader)
+                ready = multiprocessing.connection.wait(list(running))
+                for sentinel in ready:
+                    job, process, reader = running.pop(sentinel)
+                    yield _outcome_of(job, process, reader, root)
         finally:
-            for process in running.values():
+            for _, process, _ in running.values():
                 process.terminate()
-            for process in running.values():
+            for _, process, _ in running.values():
                 process.join()
 
 
-def _next_result(results: Any, running: dict[str, Any]) -> Outcome:
-    """The next job's outcome; a worker that died without one is a failed job."""
-    import queue
-
-    while True:
-        try:
-            outcome: Outcome = results.get(timeout=0.5)
-            return outcome
-        except queue.Empty:
-            for name, process in running.items():
-                if not process.is_alive() and process.exitcode != 0:
-                    return Outcome(name, "failed", error=f"worker exited with {process.exitcode}")
+def _outcome_of(job: Job, process: Any, reader: Any, root: str) -> Outcome:
+    """What an ended worker sent, or a failed outcome if it died before sending it."""
+    outcome: Outcome | None = None
+    try:
+        if reader.poll():
+            outcome = reader.recv()
+    except (EOFError, OSError):
+        outcome = None
+    finally:
+        reader.close()
+    process.join()
+    if outcome is None:
+        error = f"worker exited with code {process.exitcode} before finishing"
+        run = Path(root) / job.name
+        run.mkdir(parents=True, exist_ok=True)
+        (run / ERROR_FILE).write_text(error + "\n")
+        outcome = Outcome(job.name, "failed", error=error)
+    return outcome
 
 
 def _run_ray(
     jobs: Sequence[Job], root: str, workers: int | None, address: str | None
 ) -> Iterator[Outcome]:
     """Each job a Ray task of one CPU; results land under ``root`` on the shared file system."""
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("backend 'ray' needs Ray: pip install 'pmdc[ray]'") from None
+    import ray
+
     started_here = not ray.is_initialized()
     if started_here:
         if address is None:
@@ -378,8 +428,11 @@ def _run_ray(
                 job = queue.pop(0)
                 running[task.remote(job, root)] = job
             ready, _ = ray.wait(list(running), num_returns=1)
-            running.pop(ready[0])
-            yield ray.get(ready[0])
+            job = running.pop(ready[0])
+            try:
+                yield ray.get(ready[0])
+            except ray.exceptions.RayError as error:  # the task's worker died
+                yield Outcome(job.name, "failed", error=str(error).splitlines()[0])
     finally:
         for reference in running:
             ray.cancel(reference, force=True)
