@@ -47,6 +47,15 @@ def run_files(root: Path) -> dict[str, str]:
     return files
 
 
+def reproduce_command(out: Path, steps: int, workers: int) -> list[str]:
+    """``pmdc reproduce`` of the quick grid on the point mass, one seed, no report (last)."""
+    return [
+        sys.executable, "-m", "pmdc.cli", "reproduce", "--grid", "quick", "--env", POINT_MASS,
+        "--steps", str(steps), "--seeds", "1", "--workers", str(workers), "--out", str(out),
+        "--no-report",
+    ]  # fmt: skip
+
+
 @pytest.fixture(scope="module")
 def finished_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sweep")
@@ -120,10 +129,7 @@ def test_more_seeds_extend_a_sweep(finished_sweep: Path, tmp_path: Path) -> None
 
 def test_a_killed_sweep_loses_no_finished_run(tmp_path: Path) -> None:
     out = tmp_path / "killed"
-    command = [
-        sys.executable, "-m", "pmdc.cli", "reproduce", "--grid", "quick", "--env", POINT_MASS,
-        "--steps", "400", "--seeds", "1", "--workers", "1", "--out", str(out), "--no-report",
-    ]  # fmt: skip
+    command = reproduce_command(out, steps=400, workers=1)
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 120
     while len(list(out.glob("*/*/*/summary.json"))) < 5:  # the three PD rows and two runs
@@ -150,10 +156,7 @@ def test_a_killed_sweep_loses_no_finished_run(tmp_path: Path) -> None:
 
 def test_a_terminated_sweep_stops_its_workers(tmp_path: Path) -> None:
     out = tmp_path / "terminated"
-    command = [
-        sys.executable, "-m", "pmdc.cli", "reproduce", "--grid", "quick", "--env", POINT_MASS,
-        "--steps", "2000", "--seeds", "1", "--workers", "2", "--out", str(out), "--no-report",
-    ]  # fmt: skip
+    command = reproduce_command(out, steps=2000, workers=2)
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not list(out.glob("sac/*/*/metrics.csv")):

@@ -274,6 +274,9 @@ class EnsembleDynamics:
 
     def __call__(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The ensemble's prediction: the members' mean (Algorithm 1, line 8)."""
+        if self.gradient_steps == 0:  # untrained: no change, and no spread (predict_members)
+            self.last_variance = 0.0
+            return np.array(state, dtype=np.float64)
         predictions = self.predict_members(state, action)
         mean = predictions.mean(axis=0)
         self.last_variance = float(np.square(predictions - mean).mean())

@@ -433,25 +433,33 @@ def figure_trajectories(grid: Grid, cells: _Cells, path: Path) -> bool:
 
 
 def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
-    """Fig. 2: the ensemble's variance per episode over the first quarter of training."""
+    """Fig. 2: the ensemble's variance per episode over its first quarter-run of training.
+
+    The clock starts at the first episode with a spread (the ensemble predicts no change, with
+    no spread, until it has trained), and runs for a quarter of the run's steps.
+    """
     import matplotlib.pyplot as plt
 
     figure, axis = plt.subplots(figsize=(6, 3.8))
-    edges = _step_bins(grid.steps // 4)
+    window = max(grid.steps // 4, 1)
+    edges = _step_bins(window)
     centres = (edges[:-1] + edges[1:]) / 2
     drawn = False
     for delay in grid.delays:
         curves = []
         for run in cells.get("pmdc", delay):
-            rows = [row for row in run.metrics if row.get("ensemble_variance")]
+            rows = [row for row in run.metrics if float(row.get("ensemble_variance") or 0) > 0]
             if not rows:
                 continue
             steps = np.array([float(row["env_steps"]) for row in rows])
+            steps -= steps[0]
             variance = np.array([float(row["ensemble_variance"]) for row in rows])
             index = np.digitize(steps, edges[1:-1])
             curves.append(
                 [
-                    variance[index == k].mean() if np.any(index == k) else np.nan
+                    variance[(index == k) & (steps <= window)].mean()
+                    if np.any((index == k) & (steps <= window))
+                    else np.nan
                     for k in range(len(centres))
                 ]
             )
@@ -469,8 +477,8 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
             )
             drawn = True
     axis.set_yscale("log")
-    axis.set_xlabel("environment steps")
-    axis.set_ylabel("ensemble variance per prediction")
+    axis.set_xlabel("environment steps since the ensemble's first gradient step")
+    axis.set_ylabel("ensemble variance per prediction (m², m²/s²)")
     axis.set_title("Fig. 2: PMDC ensemble variance over the initial training period")
     axis.grid(alpha=0.3)
     if drawn:
