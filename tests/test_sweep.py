@@ -19,8 +19,8 @@ POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 def tiny(**overrides: object) -> Grid:
     settings: dict[str, object] = {
         "env_id": POINT_MASS,
-        "steps": 120,
-        "checkpoint_every": 60,
+        "steps": 1_100,  # past the ensemble's start (1,000 transitions), for Fig. 2
+        "checkpoint_every": 550,
         "eval_episodes": 2,
         "seeds": 2,
         "pd_kp_grid": (30.0, 60.0),

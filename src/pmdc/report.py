@@ -488,6 +488,26 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
     return drawn
 
 
+def _cost_against_paper(grid: Grid, cells: _Cells) -> str:
+    """One seed of the paper's twelve Table I cells here, against the paper's GPU hours."""
+    paper_hours = sum(sum(row.values()) for row in PAPER_TABLE_I.values()) / 3600
+    cells_i = [(m, d) for m in PAPER_TABLE_I for d in PAPER_TABLE_I[m] if m in grid.methods]
+    known = [(m, d) for m, d in cells_i if d in grid.delays and cells.get(m, d)]
+    text = (
+        f"The paper's Table I sums to {paper_hours:.1f} GPU-hours per seed on an RTX 3080 "
+        f"({3 * paper_hours:.1f} h over its 3 runs per cell)."
+    )
+    if grid.preset != "paper":
+        return text + f" This grid's SAC preset is `{grid.preset}`, not the paper's: no comparison."
+    if len(known) < len(cells_i):
+        return text + f" Only {len(known)} of its {len(cells_i)} cells have a finished run here."
+    hours = sum(_wall_times(cells.get(m, d)) for m, d in known) / 3600
+    return text + (
+        f" Here one seed of those {len(known)} cells takes {hours:.1f} hours of one CPU core "
+        f"(80k steps each), {hours / paper_hours:.2f}× the paper's time."
+    )
+
+
 def _save(figure: Any, path: Path) -> None:
     """Write a figure through a temporary file, so a PNG is whole or absent."""
     import matplotlib.pyplot as plt
@@ -535,6 +555,8 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         f"**{len(finished)} of {len(runs)} runs finished.** Their training wall time adds up to "
         f"{sum(run.summary['wall_time'] for run in finished) / 3600:.2f} h of one core each "
         "(runs share the machine's cores, one run per core).",
+        "",
+        _cost_against_paper(grid, cells),
         "",
     ]
     absent = [run for run in runs if run.status != "finished"]
