@@ -518,6 +518,23 @@ def _save(figure: Any, path: Path) -> None:
     os.replace(temporary, path)
 
 
+def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:
+    """One line per run not finished; a seed with no run begun at all is one line."""
+    lines = []
+    for seed in sorted({run.seed for run in runs}):
+        of_seed = [run for run in runs if run.seed == seed]
+        if all(run.status == "missing" for run in of_seed):
+            lines.append(f"- seed {seed}: none of its {len(of_seed)} runs has started")
+            continue
+        lines += [
+            f"- `{run.directory.relative_to(directory)}`: {run.status}"
+            + (f" ({run.steps_done} steps so far)" if run.status == "unfinished" else "")
+            for run in of_seed
+            if run.status != "finished"
+        ]
+    return lines
+
+
 def _machine() -> str:
     model = platform.processor() or platform.machine()
     cpuinfo = Path("/proc/cpuinfo")
@@ -561,12 +578,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
     ]
     absent = [run for run in runs if run.status != "finished"]
     if absent:
-        lines += ["## Not in the tables", ""]
-        lines += [
-            f"- `{run.directory.relative_to(directory)}`: {run.status}"
-            + (f" ({run.steps_done} steps so far)" if run.status == "unfinished" else "")
-            for run in absent
-        ]
+        lines += ["## Not in the tables", "", *_absent_lines(runs, directory)]
         lines += ["", "Rerun the same `pmdc reproduce` command to finish them.", ""]
     figures = {
         "fig3_training.png": figure_training,
