@@ -11,10 +11,11 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from pmdc.rundir import atomic_path
 
 #: Evaluation episodes draw their seeds from ``seed + EVALUATION_SEED_OFFSET``, away from training.
 EVALUATION_SEED_OFFSET = 1_000_003
@@ -54,16 +55,13 @@ class Evaluation:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write ``path`` (``.npz``) through a temporary file, so it is whole or absent."""
-        path = Path(path)
-        temporary = path.with_name(path.name + ".tmp")
-        with temporary.open("wb") as file:
+        with atomic_path(path) as temporary, temporary.open("wb") as file:
             np.savez_compressed(
                 file,
                 rewards=self.rewards,
                 local_positions=self.local_positions,
                 remote_positions=self.remote_positions,
             )
-        os.replace(temporary, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Evaluation:

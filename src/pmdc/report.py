@@ -18,6 +18,7 @@ Figures of merit, measured at the environment whatever a method's view rewards:
 from __future__ import annotations
 
 import csv
+import json
 import os
 import platform
 from collections.abc import Sequence
@@ -28,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from pmdc.evaluation import Evaluation
-from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_write_text
+from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_path, atomic_write_text
 from pmdc.sweep import ERROR_FILE, Grid, load_sweep
 
 REPORT_FILE = "REPORT.md"
@@ -113,8 +114,6 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
     Raises:
         ValueError: if ``directory`` is not a sweep directory.
     """
-    import json
-
     directory = Path(directory)
     if not (directory / "sweep.json").is_file():
         raise ValueError(
@@ -512,10 +511,9 @@ def _save(figure: Any, path: Path) -> None:
     """Write a figure through a temporary file, so a PNG is whole or absent."""
     import matplotlib.pyplot as plt
 
-    temporary = path.with_name(path.name + ".tmp")
-    figure.savefig(temporary, dpi=110, format="png")
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=110, format="png")
     plt.close(figure)
-    os.replace(temporary, path)
 
 
 def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:

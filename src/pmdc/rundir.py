@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +21,19 @@ SUMMARY = "summary.json"
 CHECKPOINT = Path("checkpoints") / "latest.pt"
 
 
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file renamed over it."""
+@contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary path to write, renamed over ``path`` once the block ends without error."""
     path = Path(path)
     temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text(text)
+    yield temporary
     os.replace(temporary, path)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed over it."""
+    with atomic_path(path) as temporary:
+        temporary.write_text(text)
 
 
 def atomic_write_json(path: str | os.PathLike[str], data: Any) -> None:

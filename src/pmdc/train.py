@@ -46,6 +46,7 @@ from pmdc.rundir import (
     EVALUATION,
     METRICS,
     SUMMARY,
+    atomic_path,
     atomic_write_json,
     atomic_write_text,
 )
@@ -211,9 +212,8 @@ def train(
             "episode": episode,
             "wall": time.perf_counter() - start,
         }
-        path = out / CHECKPOINT
-        torch.save(state, path.with_suffix(".tmp"))
-        os.replace(path.with_suffix(".tmp"), path)
+        with atomic_path(out / CHECKPOINT) as temporary:
+            torch.save(state, temporary)
 
     try:
         with (out / METRICS).open("a", newline="") as metrics_file:
