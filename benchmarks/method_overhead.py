@@ -5,11 +5,14 @@ here trains for ``--steps`` agent steps on ``pmdc/LocalRemotePush-v0`` with the 
 settings but an earlier learning start (default 1,000, so that the steps measured are learning
 steps, which make up 75% of an 80k-step run), including PMDC's own model training. Methods run
 one after another within each round, ``--rounds`` rounds per preset, in one process, one
-thread; the ratios are of the median times. Prints each preset's steps/s and ratios, last the
-largest PMDC/SAC ratio.
+thread; the ratios are of the median times. With ``--parallel-env`` every method steps its
+environment (and PMDC its predictor and ensemble training) in a second process while SAC
+updates (two cores per run). Prints each preset's steps/s and ratios, last the largest PMDC/SAC
+ratio.
 
     python benchmarks/method_overhead.py [--steps 3000] [--learning-starts 1000] [--rounds 3]
-                                         [--model-train-every 1]
+                                         [--model-train-every 1] [--parallel-env]
+                                         [--delays paper-90-130,paper-170-210,paper-250-290]
 """
 
 from __future__ import annotations
@@ -23,13 +26,15 @@ import torch
 
 import pmdc
 from pmdc.delays import PRESETS
+from pmdc.parallel import EnvProcess
 from pmdc.sac import SAC, SAC_PRESETS
 from pmdc.train import run_episode
 
 
 def seconds(method: str, delay: str, args: argparse.Namespace) -> float:
     pmdc_kwargs = {"train_every": args.model_train_every} if method.startswith("pmdc") else None
-    env = pmdc.make_env(args.env, delay=delay, method=method, seed=0, pmdc_kwargs=pmdc_kwargs)
+    build = EnvProcess if args.parallel_env else pmdc.make_env
+    env = build(args.env, delay=delay, method=method, seed=0, pmdc_kwargs=pmdc_kwargs)
     config = dataclasses.replace(SAC_PRESETS["paper"], learning_starts=args.learning_starts)
     agent = SAC(env.observation_space.shape[0], env.action_space.shape[0], config, seed=0)
     start, steps, episode = time.perf_counter(), 0, 0
@@ -52,12 +57,22 @@ def main() -> None:
         default=1,
         help="agent steps between the ensemble's gradient steps (the wrapper's train_every)",
     )
+    parser.add_argument(
+        "--parallel-env",
+        action="store_true",
+        help="step each environment in a second process while SAC updates",
+    )
+    delays = [name for name in PRESETS if name != "none"]
+    parser.add_argument("--delays", default=",".join(delays), help="(default: %(default)s)")
     args = parser.parse_args()
+    chosen = [name for name in args.delays.split(",") if name]
+    if not chosen or set(chosen) - set(delays):
+        parser.error(f"--delays must be names from {delays}, got {args.delays!r}")
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
 
     worst = 0.0
-    for delay in [name for name in PRESETS if name != "none"]:
+    for delay in chosen:
         times: dict[str, list[float]] = {"sac": [], "pmdc": [], "pmdc-absp": []}
         for _ in range(args.rounds):
             for method, values in times.items():

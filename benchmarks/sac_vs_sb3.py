@@ -3,14 +3,17 @@
 Both learners train on the same environment (``pmdc.make_env``: the local-remote system behind
 the delay channel, SAC's view) with the same hyper-parameters (SB3's defaults, the given buffer,
 learning start and batch) for the same steps, one intra-op thread each, seed by seed, in one
-process: ours in fp32, ours with bf16 matrix products, and SB3. Each library runs as it ships:
+process: ours in fp32, ours with bf16 matrix products, each of them also with the environment
+stepped in a second process while the update runs (``-parallel``: two cores), and SB3 (one
+core). ``--learners`` picks a subset. Each library runs as it ships:
 ours flushes denormal floats (as ``pmdc train`` does), SB3 does not (``--sb3-flush-denormal``
 gives it that too). Each is then evaluated deterministically on the same held-out episodes, by
 the reward per step measured at the environment (-tracking error, m). Prints every run, and last
-the median steps/s of ours (fp32) and SB3's and their ratio.
+the median steps/s of each of ours against SB3's, and last the one-core fp32 learner's ratio.
 
     python benchmarks/sac_vs_sb3.py [--steps 6000] [--learning-starts 1000] [--seeds 3]
                                     [--delay none] [--sb3-flush-denormal]
+                                    [--learners ours,ours-bf16,ours-parallel,ours-bf16-parallel,sb3]
 """
 
 from __future__ import annotations
@@ -24,13 +27,17 @@ import torch
 
 import pmdc
 from pmdc.evaluation import evaluate
+from pmdc.parallel import EnvProcess
 from pmdc.sac import SAC, SACConfig
 from pmdc.train import run_episode
 
 
-def train_ours(args: argparse.Namespace, seed: int, bf16: bool) -> tuple[float, float]:
+def train_ours(
+    args: argparse.Namespace, seed: int, bf16: bool, parallel: bool
+) -> tuple[float, float]:
     torch.set_flush_denormal(True)
-    env = pmdc.make_env(args.env, delay=args.delay, method="sac", seed=seed)
+    build = EnvProcess if parallel else pmdc.make_env
+    env = build(args.env, delay=args.delay, method="sac", seed=seed)
     config = SACConfig(
         buffer_size=args.buffer,
         learning_starts=args.learning_starts,
@@ -48,6 +55,7 @@ def train_ours(args: argparse.Namespace, seed: int, bf16: bool) -> tuple[float, 
         return agent.act(observation, deterministic=True)
 
     reward = evaluate(env, policy, args.eval_episodes, seed=1234).summary()["eval_reward_mean"]
+    env.close()
     return rate, reward
 
 
@@ -77,6 +85,16 @@ def train_sb3(args: argparse.Namespace, seed: int) -> tuple[float, float]:
     return rate, reward
 
 
+#: Our learners: (bf16, parallel environment) for each.
+LEARNERS = {
+    "ours": (False, False),
+    "ours-bf16": (True, False),
+    "ours-parallel": (False, True),
+    "ours-bf16-parallel": (True, True),
+    "sb3": (False, False),
+}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="pmdc/LocalRemotePush-v0", choices=pmdc.ENV_IDS)
@@ -92,14 +110,24 @@ def main() -> None:
         action="store_true",
         help="flush denormal floats for SB3 too (it does not by default)",
     )
+    parser.add_argument(
+        "--learners",
+        default=",".join(LEARNERS),
+        help="comma-separated subset of %(default)s; sb3 is always run",
+    )
     args = parser.parse_args()
+    chosen = [name for name in args.learners.split(",") if name]
+    unknown = sorted(set(chosen) - set(LEARNERS))
+    if unknown:
+        parser.error(f"--learners: unknown {unknown}, choose from {list(LEARNERS)}")
     torch.set_num_threads(1)
 
     learners = {
-        "ours": lambda seed: train_ours(args, seed, bf16=False),
-        "ours-bf16": lambda seed: train_ours(args, seed, bf16=True),
-        "sb3": lambda seed: train_sb3(args, seed),
+        name: (lambda seed, settings=LEARNERS[name]: train_ours(args, seed, *settings))
+        for name in chosen
+        if name != "sb3"
     }
+    learners["sb3"] = lambda seed: train_sb3(args, seed)
     rates: dict[str, list[float]] = {name: [] for name in learners}
     for seed in range(args.seeds):
         for name, run in learners.items():
@@ -110,11 +138,14 @@ def main() -> None:
                 flush=True,
             )
     median = {name: statistics.median(values) for name, values in rates.items()}
-    print(f"ours-bf16 / SB3: {median['ours-bf16'] / median['sb3']:.2f}x")
-    print(
-        f"median steps/s: ours {median['ours']:.1f}, SB3 {median['sb3']:.1f}, "
-        f"ratio {median['ours'] / median['sb3']:.2f}x"
-    )
+    for name in learners:
+        if name not in ("ours", "sb3"):
+            print(f"{name} / SB3: {median[name] / median['sb3']:.2f}x")
+    if "ours" in median:
+        print(
+            f"median steps/s: ours {median['ours']:.1f}, SB3 {median['sb3']:.1f}, "
+            f"ratio {median['ours'] / median['sb3']:.2f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -120,6 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--eval-episodes", type=int, default=10, help="(default: 10)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out")
     train.add_argument(
+        "--parallel-env",
+        action="store_true",
+        help="step the environment in a second process while SAC updates (uses two cores)",
+    )
+    train.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -203,6 +208,7 @@ def _train(args: argparse.Namespace) -> int:
         preset=args.preset,
         checkpoint_every=args.checkpoint_every,
         eval_episodes=args.eval_episodes,
+        parallel_env=args.parallel_env,
     )
     try:
         summary = train(config, args.out, resume=args.resume, progress=args.progress)

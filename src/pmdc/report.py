@@ -211,9 +211,13 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 
 
 def _wall_times(runs: Sequence[Run]) -> float:
-    """Mean training wall time of ``runs``, scaled to 80k steps."""
+    """Median training wall time of ``runs``, scaled to 80k steps.
+
+    The median, not the mean: a seed that shared the machine's cores with other work runs slower,
+    and one such seed must not move the cell.
+    """
     return float(
-        np.mean([run.summary["wall_time"] * TABLE_I_STEPS / run.summary["steps"] for run in runs])
+        np.median([run.summary["wall_time"] * TABLE_I_STEPS / run.summary["steps"] for run in runs])
     )
 
 
@@ -431,57 +435,61 @@ def figure_trajectories(grid: Grid, cells: _Cells, path: Path) -> bool:
     return drawn
 
 
+def _variance_curve(run: Run, edges: np.ndarray, window: int) -> list[float] | None:
+    """A run's mean ensemble variance per step bin, from its first episode with a spread."""
+    rows = [row for row in run.metrics if float(row.get("ensemble_variance") or 0) > 0]
+    if not rows:
+        return None
+    steps = np.array([float(row["env_steps"]) for row in rows])
+    steps -= steps[0]
+    variance = np.array([float(row["ensemble_variance"]) for row in rows])
+    index = np.digitize(steps, edges[1:-1])
+    inside = [(index == k) & (steps <= window) for k in range(len(edges) - 1)]
+    return [variance[mask].mean() if np.any(mask) else np.nan for mask in inside]
+
+
 def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
     """Fig. 2: the ensemble's variance per episode over its first quarter-run of training.
 
     The clock starts at the first episode with a spread (the ensemble predicts no change, with
-    no spread, until it has trained), and runs for a quarter of the run's steps.
+    no spread, until it has trained), and runs for a quarter of the run's steps. SBSP (solid)
+    and ABSP (dashed) share the ensemble's design but not its inputs: ABSP predicts from the
+    newest observation, SBSP also from its own earlier predictions.
     """
     import matplotlib.pyplot as plt
 
-    figure, axis = plt.subplots(figsize=(6, 3.8))
+    figure, axis = plt.subplots(figsize=(8, 3.8))
     window = max(grid.steps // 4, 1)
     edges = _step_bins(window)
     centres = (edges[:-1] + edges[1:]) / 2
     drawn = False
-    for delay in grid.delays:
-        curves = []
-        for run in cells.get("pmdc", delay):
-            rows = [row for row in run.metrics if float(row.get("ensemble_variance") or 0) > 0]
-            if not rows:
+    for method, style in (("pmdc", "-"), ("pmdc-absp", "--")):
+        for colour, delay in enumerate(grid.delays):
+            curves = [
+                curve
+                for run in cells.get(method, delay)
+                if (curve := _variance_curve(run, edges, window)) is not None
+            ]
+            if not curves:
                 continue
-            steps = np.array([float(row["env_steps"]) for row in rows])
-            steps -= steps[0]
-            variance = np.array([float(row["ensemble_variance"]) for row in rows])
-            index = np.digitize(steps, edges[1:-1])
-            curves.append(
-                [
-                    variance[(index == k) & (steps <= window)].mean()
-                    if np.any((index == k) & (steps <= window))
-                    else np.nan
-                    for k in range(len(centres))
-                ]
-            )
-        if curves:
             mean, half = _mean_band(np.array(curves))
-            line = axis.plot(
-                centres, mean, label=f"{DELAY_LABELS.get(delay, delay)} (n={len(curves)})"
-            )[0]
+            label = f"{'SBSP' if method == 'pmdc' else 'ABSP'} {DELAY_LABELS.get(delay, delay)}"
+            axis.plot(centres, mean, style, color=f"C{colour}", label=f"{label} (n={len(curves)})")
             axis.fill_between(
                 centres,
                 np.maximum(mean - half, 1e-12),
                 mean + half,
-                color=line.get_color(),
+                color=f"C{colour}",
                 alpha=0.2,
             )
             drawn = True
     axis.set_yscale("log")
     axis.set_xlabel("environment steps since the ensemble's first gradient step")
     axis.set_ylabel("ensemble variance per prediction (m², m²/s²)")
-    axis.set_title("Fig. 2: PMDC ensemble variance over the initial training period")
+    axis.set_title("Fig. 2: ensemble variance over the initial training period")
     axis.grid(alpha=0.3)
     if drawn:
-        axis.legend(fontsize=8)
+        axis.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     figure.tight_layout()
     _save(figure, path)
     return drawn
@@ -503,7 +511,8 @@ def _cost_against_paper(grid: Grid, cells: _Cells) -> str:
     hours = sum(_wall_times(cells.get(m, d)) for m, d in known) / 3600
     return text + (
         f" Here one seed of those {len(known)} cells takes {hours:.1f} hours of one CPU core "
-        f"(80k steps each), {hours / paper_hours:.2f}× the paper's time."
+        f"(80k steps each; the sum of Table I's medians), {hours / paper_hours:.2f}× the "
+        "paper's time."
     )
 
 
@@ -607,9 +616,9 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "",
         "## Table I: wall time",
         "",
-        "Training wall time per run, scaled to 80k steps (ours: this machine's CPU, one core "
-        "per run; the paper: an RTX 3080), and the ratios between methods, which do not "
-        "depend on the hardware:",
+        "Training wall time per run, scaled to 80k steps (ours: the median over seeds on this "
+        "machine's CPU, one core per run; the paper: the mean of 3 runs on an RTX 3080), and "
+        "the ratios between methods, which do not depend on the hardware:",
         "",
         *table_i(grid, cells),
         "",
@@ -621,6 +630,10 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "![trajectories](fig3_trajectories.png)" if drawn["fig3_trajectories.png"] else "None yet.",
         "",
         "## Ensemble variance (Fig. 2)",
+        "",
+        "The members' variance per prediction, mean over seeds: SBSP (PMDC, solid) and ABSP "
+        "(dashed). Both train the same ensemble on the same kind of transitions; ABSP predicts "
+        "from the newest observation, SBSP also from its own earlier predictions.",
         "",
         "![ensemble variance](fig2_variance.png)" if drawn["fig2_variance.png"] else "None yet.",
         "",

@@ -40,6 +40,7 @@ from pmdc.delays import PRESETS
 from pmdc.dynamics import EnsembleDynamics
 from pmdc.evaluation import episode_seed, evaluate
 from pmdc.make import METHODS, make_env
+from pmdc.parallel import EnvProcess, on_env
 from pmdc.rundir import (
     CHECKPOINT,
     CONFIG,
@@ -80,6 +81,10 @@ class RunConfig:
         preset: SAC hyper-parameters, ``paper`` or ``quick``.
         checkpoint_every: steps between checkpoints.
         eval_episodes: deterministic evaluation episodes at the end.
+        parallel_env: step the environment (with PMDC's predictor and model training) in a
+            second process while SAC updates (:class:`pmdc.parallel.EnvProcess`): it uses two
+            cores, and each update samples the replay before the step it overlaps has been
+            stored, so a transition is first drawn one update later than otherwise.
     """
 
     method: str = "pmdc"
@@ -90,6 +95,7 @@ class RunConfig:
     preset: str = "paper"
     checkpoint_every: int = 10_000
     eval_episodes: int = 10
+    parallel_env: bool = False
 
     def __post_init__(self) -> None:
         choices = {
@@ -105,6 +111,8 @@ class RunConfig:
                 )
         for name in ("steps", "checkpoint_every", "eval_episodes"):
             check_integer(name, getattr(self, name), minimum=1)
+        if not isinstance(self.parallel_env, bool):
+            raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
 
     @property
     def sac(self) -> SACConfig:
@@ -144,10 +152,13 @@ def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | Non
                 f"out {str(out)!r} already holds a run; pass resume=True (--resume) to continue it"
             )
         current = json.loads(json.dumps(config.as_dict()))  # tuples as JSON lists
+        # A setting added since the run began has its default there.
+        defaults = json.loads(json.dumps(RunConfig().as_dict()))
+        saved = {**{key: defaults[key] for key in current if key not in saved}, **saved}
         mismatched = {
-            key: (saved.get(key), value)
+            key: (saved[key], value)
             for key, value in current.items()
-            if key not in RESUMABLE_CHANGES and saved.get(key) != value
+            if key not in RESUMABLE_CHANGES and saved[key] != value
         }
         if mismatched:
             raise ValueError(
@@ -185,15 +196,28 @@ def train(
     atomic_write_json(out / CONFIG, config.as_dict())  # first: the directory is now a run's
     (out / CHECKPOINT).parent.mkdir(exist_ok=True)
 
-    env = make_env(config.env_id, delay=config.delay, method=config.method, seed=config.seed)
-    obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]  # type: ignore[index]
+    build = EnvProcess if config.parallel_env else make_env
+    env = build(config.env_id, delay=config.delay, method=config.method, seed=config.seed)
+    try:
+        return _train(config, out, checkpoint, env, progress)
+    finally:
+        env.close()
+
+
+def _train(
+    config: RunConfig,
+    out: Path,
+    checkpoint: dict[str, Any] | None,
+    env: Any,
+    progress: bool | None,
+) -> dict[str, Any]:
+    obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
     agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed)
-    model = getattr(env, "model", None)
     steps, episode, wall_offset = 0, 0, 0.0
     if checkpoint is not None:
         agent.load_state_dict(checkpoint["agent"])
-        if isinstance(model, EnsembleDynamics):
-            model.load_state_dict(checkpoint["dynamics"])
+        if checkpoint["dynamics"] is not None:
+            on_env(env, _load_dynamics_state, checkpoint["dynamics"])
         steps, episode, wall_offset = checkpoint["steps"], checkpoint["episode"], checkpoint["wall"]
     _truncate_metrics(out / METRICS, episode)
 
@@ -207,7 +231,7 @@ def train(
     def save() -> None:
         state = {
             "agent": agent.state_dict(),
-            "dynamics": model.state_dict() if isinstance(model, EnsembleDynamics) else None,
+            "dynamics": on_env(env, _dynamics_state),
             "steps": steps,
             "episode": episode,
             "wall": time.perf_counter() - start,
@@ -248,8 +272,17 @@ def train(
     summary = {"steps": steps, "episodes": episode, "wall_time": wall_time}
     summary.update(evaluation.summary())
     atomic_write_json(out / SUMMARY, summary)
-    env.close()
     return summary
+
+
+def _dynamics_state(env: Any) -> dict[str, Any] | None:
+    """The PMDC ensemble's state, for checkpoints; ``None`` for the other methods."""
+    model = getattr(env, "model", None)
+    return model.state_dict() if isinstance(model, EnsembleDynamics) else None
+
+
+def _load_dynamics_state(env: Any, state: dict[str, Any]) -> None:
+    env.model.load_state_dict(state)
 
 
 def _truncate_metrics(path: Path, episodes: int) -> None:
@@ -267,8 +300,10 @@ def run_episode(
 
     Uniformly random actions until ``learning_starts`` steps, then the policy's, with
     ``gradient_steps`` updates every ``train_freq`` steps. ``steps`` counts the run's steps
-    before this episode.
+    before this episode. With an :class:`~pmdc.parallel.EnvProcess`, each step's updates run
+    while the environment steps, before its transition is stored.
     """
+    overlapped = isinstance(env, EnvProcess)
     observation, info = env.reset(seed=episode_seed(seed, episode))
     total_reward, errors, variances, losses = 0.0, [], [], {}
     done = False
@@ -277,8 +312,17 @@ def run_episode(
             action = agent.random_action()
         else:
             action = agent.act(observation)
-        next_observation, reward, terminated, truncated, info = env.step(action)
+        learning = steps + 1 >= sac.learning_starts and (steps + 1) % sac.train_freq == 0
+        if overlapped:
+            env.step_async(action)
+            if learning and agent.buffer.size:
+                losses = _updates(agent, sac)
+            next_observation, reward, terminated, truncated, info = env.step_wait()
+        else:
+            next_observation, reward, terminated, truncated, info = env.step(action)
         agent.buffer.add(observation, action, float(reward), next_observation, terminated)
+        if learning and not overlapped:
+            losses = _updates(agent, sac)
         observation = next_observation
         steps += 1
         total_reward += float(reward)
@@ -286,9 +330,6 @@ def run_episode(
             errors.append(info["environment_info"]["tracking_error"])
         if "ensemble_variance" in info:
             variances.append(info["ensemble_variance"])
-        if steps >= sac.learning_starts and steps % sac.train_freq == 0:
-            for _ in range(sac.gradient_steps):
-                losses = agent.update()
         done = terminated or truncated
     row = {
         "episode": episode,
@@ -300,3 +341,11 @@ def run_episode(
         "ensemble_variance": f"{np.mean(variances):.6g}" if variances else "",
     }
     return row, losses
+
+
+def _updates(agent: SAC, sac: SACConfig) -> dict[str, float]:
+    """``gradient_steps`` updates; the last one's losses."""
+    losses: dict[str, float] = {}
+    for _ in range(sac.gradient_steps):
+        losses = agent.update()
+    return losses
