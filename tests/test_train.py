@@ -108,9 +108,25 @@ def test_the_cli_trains_and_reports(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "steps must be an integer >= 1, got -5" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("signal_name", ["SIGINT", "SIGKILL"])
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (Linux)."""
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            children.append(int(stat.parent.name))
+    return children
+
+
+@pytest.mark.parametrize(
+    ("signal_name", "parallel"),
+    [("SIGINT", False), ("SIGKILL", False), ("SIGINT", True), ("SIGKILL", True)],
+)
 def test_an_interrupted_run_leaves_a_directory_that_resumes(
-    tmp_path: Path, signal_name: str
+    tmp_path: Path, signal_name: str, parallel: bool
 ) -> None:
     import signal
     import subprocess
@@ -139,16 +155,24 @@ def test_an_interrupted_run_leaves_a_directory_that_resumes(
         "1",
         "--out",
         str(run),
+        *(["--parallel-env"] if parallel else []),
     ]
     process = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not (run / "checkpoints" / "latest.pt").exists() and time.monotonic() < deadline:
         time.sleep(0.2)
     time.sleep(1.0)
+    children = _children(process.pid)
+    assert bool(children) == parallel  # the environment's process (and spawn's tracker)
     process.send_signal(getattr(signal, signal_name))
     _, err = process.communicate(timeout=60)
     if signal_name == "SIGINT":
         assert process.returncode == 130 and "continue with --resume" in err
+        assert "Traceback" not in err
+    deadline = time.monotonic() + 10  # after SIGKILL, the environment's process sees EOF
+    while any(Path(f"/proc/{child}").exists() for child in children):
+        assert time.monotonic() < deadline, "the environment's process outlived the run"
+        time.sleep(0.1)
     assert not (run / "summary.json").exists()
     finished = rows(run)  # readable, whole rows only
     assert finished and [int(r["episode"]) for r in finished] == list(range(len(finished)))
@@ -158,6 +182,7 @@ def test_an_interrupted_run_leaves_a_directory_that_resumes(
             steps=int(finished[-1]["env_steps"]) + 300,
             checkpoint_every=200,
             eval_episodes=1,
+            parallel_env=parallel,
         ),
         run,
         resume=True,

@@ -45,8 +45,12 @@ def _receive(connection: Connection) -> Any:
 
 def _serve(connection: Connection, make_kwargs: dict[str, Any]) -> None:
     """The environment process: build the environment, then answer requests until told to stop."""
+    import signal
+
     import torch
 
+    # Ctrl-C reaches the whole process group: the learner handles it and closes this process.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(1)  # as pmdc.train: one intra-op thread is the fast setting here
     torch.set_flush_denormal(True)
     env = None
@@ -219,11 +223,11 @@ class EnvProcess:
         """Stop the environment's process (idempotent)."""
         if self._process.is_alive():
             try:
-                if self._pending:
-                    _receive(self._connection)
+                if self._pending:  # collect the step in flight; its result, or error, is moot
                     self._pending = False
+                    _receive(self._connection)
                 _send(self._connection, ("close", None))
-            except (OSError, EOFError):
+            except Exception:  # closing after a failure must not hide that failure
                 pass
             self._process.join(timeout=10)
             if self._process.is_alive():
