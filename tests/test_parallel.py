@@ -68,10 +68,15 @@ def test_an_env_process_raises_its_errors_and_refuses_misuse() -> None:
     assert not env._process.is_alive()
 
 
-def test_a_daemonic_process_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_daemonic_process_is_refused_before_any_work(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     monkeypatch.setitem(multiprocessing.current_process()._config, "daemon", True)  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match="parallel_env cannot be used in a daemonic process"):
         EnvProcess(POINT_MASS)
+    with pytest.raises(ValueError, match="parallel_env cannot be used in a daemonic process"):
+        train(quick(parallel_env=True), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
 
 
 def test_a_parallel_run_resumes_exactly_and_learns(tmp_path: Path) -> None:

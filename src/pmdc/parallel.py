@@ -100,6 +100,15 @@ def _picklable(error: Exception) -> Exception:
     return error
 
 
+def check_can_start() -> None:
+    """Raise ``ValueError`` where no :class:`EnvProcess` can start: in a daemonic process."""
+    if multiprocessing.current_process().daemon:
+        raise ValueError(
+            "parallel_env cannot be used in a daemonic process (such as a pmdc reproduce "
+            "worker), which may not start the environment's process"
+        )
+
+
 class EnvProcess:
     """:func:`pmdc.make_env`'s environment, in its own process.
 
@@ -131,11 +140,7 @@ class EnvProcess:
         seed: int | None = None,
         pmdc_kwargs: dict[str, Any] | None = None,
     ) -> None:
-        if multiprocessing.current_process().daemon:
-            raise ValueError(
-                "parallel_env cannot be used in a daemonic process (such as a pmdc reproduce "
-                "worker), which may not start the environment's process"
-            )
+        check_can_start()
         make_kwargs = {
             "env_id": env_id,
             "delay": delay,

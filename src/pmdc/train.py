@@ -40,7 +40,7 @@ from pmdc.delays import PRESETS
 from pmdc.dynamics import EnsembleDynamics
 from pmdc.evaluation import episode_seed, evaluate
 from pmdc.make import METHODS, make_env
-from pmdc.parallel import EnvProcess, on_env
+from pmdc.parallel import EnvProcess, check_can_start, on_env
 from pmdc.rundir import (
     CHECKPOINT,
     CONFIG,
@@ -185,10 +185,13 @@ def train(
     """Train ``config`` into the run directory ``out``; returns the summary.
 
     Raises:
-        ValueError: for a directory that holds another run (unless ``resume``) or a checkpoint
-            of an incompatible configuration, before any work starts.
+        ValueError: for a directory that holds another run (unless ``resume``), a checkpoint
+            of an incompatible configuration, or ``parallel_env`` in a daemonic process,
+            before any work starts.
     """
     out = Path(out)
+    if config.parallel_env:
+        check_can_start()
     checkpoint = _prepare(config, out, resume)
     torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
     torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
