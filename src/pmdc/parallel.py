@@ -80,15 +80,18 @@ def _answer(env: Any, command: str, payload: Any) -> Any:
         return env.step(payload)
     if command == "reset":
         return env.reset(seed=payload)
-    if command == "get_learn":
-        return getattr(env, "learn", None)
-    if command == "set_learn":
-        env.learn = payload
-        return None
     if command == "call":
         function, args = payload
         return function(env, *args)
     raise ValueError(f"unknown request {command!r}")
+
+
+def _get_learn(env: Any) -> bool | None:
+    return getattr(env, "learn", None)
+
+
+def _set_learn(env: Any, value: bool) -> None:
+    env.learn = value
 
 
 def _picklable(error: Exception) -> Exception:
@@ -174,10 +177,13 @@ class EnvProcess:
             raise value
         return value
 
-    def _request(self, command: str, payload: Any = None) -> Any:
+    def _start(self, command: str, payload: Any) -> None:
         if self._pending:
             raise RuntimeError("a step is in flight: call step_wait() first")
         _send(self._connection, (command, payload))
+
+    def _request(self, command: str, payload: Any) -> Any:
+        self._start(command, payload)
         return self._receive()
 
     def reset(
@@ -191,9 +197,7 @@ class EnvProcess:
 
     def step_async(self, action: np.ndarray) -> None:
         """Start ``env.step(action)``; collect it with :meth:`step_wait`."""
-        if self._pending:
-            raise RuntimeError("a step is in flight: call step_wait() first")
-        _send(self._connection, ("step", np.asarray(action)))
+        self._start("step", np.asarray(action))
         self._pending = True
 
     def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -212,12 +216,11 @@ class EnvProcess:
     @property
     def learn(self) -> bool | None:
         """The PMDC wrapper's ``learn`` switch; ``None`` for the other methods."""
-        value: bool | None = self._request("get_learn")
-        return value
+        return self.call(_get_learn)
 
     @learn.setter
     def learn(self, value: bool) -> None:
-        self._request("set_learn", bool(value))
+        self.call(_set_learn, bool(value))
 
     def call(self, function: Callable[..., Result], *args: Any) -> Result:
         """``function(env, *args)`` in the environment's process (a module-level function)."""
