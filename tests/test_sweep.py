@@ -164,7 +164,7 @@ def test_a_terminated_sweep_stops_its_workers(tmp_path: Path) -> None:
         time.sleep(0.1)
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=30)
-    assert process.returncode == 130
+    assert process.returncode == 143  # 128 + SIGTERM, as the shell reports it
     assert "rerun the same command to continue" in stderr
     sizes = {path: path.stat().st_size for path in out.rglob("*") if path.is_file()}
     time.sleep(2.0)  # a worker still alive would go on writing its metrics

@@ -247,9 +247,9 @@ def _reproduce(args: argparse.Namespace) -> int:
             address=args.address,
             on_outcome=progress,
         )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         print("pmdc reproduce: interrupted; rerun the same command to continue", file=sys.stderr)
-        return 130
+        return getattr(stop, "exit_status", 130)
     failed = [outcome.name for outcome in outcomes if outcome.status == "failed"]
     print(f"{len(outcomes) - len(failed)} of {len(outcomes)} runs finished in {args.out}")
     if args.report:

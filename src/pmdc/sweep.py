@@ -332,12 +332,18 @@ def _local_worker(job: Job, root: str, connection: Any) -> None:
     connection.close()
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as an interrupt so that the same clean-up runs."""
+
+    exit_status = 128 + signal.SIGTERM  # what the shell reports for a process it terminated
+
+
 @contextmanager
 def _terminate_on_sigterm() -> Iterator[None]:
-    """Turn SIGTERM into ``KeyboardInterrupt`` here, so the pool stops its workers first."""
+    """Turn SIGTERM into ``Terminated`` here, so the pool stops its workers first."""
 
     def interrupt(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
+        raise Terminated
 
     try:
         previous = signal.signal(signal.SIGTERM, interrupt)
