@@ -25,14 +25,14 @@ demo: install
 # The paper grid runs in the background, across sessions if need be:
 #   .venv/bin/pmdc reproduce --grid paper --out runs/paper --workers 2 --no-report
 # `make results` copies its small files (no checkpoints or TensorBoard files) into results/paper
-# and reports them there: what the README's results section is taken from.
+# and reports them there, then copies the report's tables into the README's results section.
 results: install
 	test -f runs/paper/sweep.json || { echo "make results: no sweep in runs/paper" >&2; exit 1; }
 	rm -rf results/paper.tmp && mkdir -p results/paper.tmp
 	tar -C runs/paper --exclude=checkpoints --exclude=tensorboard --exclude=.lock \
 		--exclude='*.tmp' --exclude=REPORT.md --exclude='*.png' -cf - . | tar -C results/paper.tmp -xf -
 	rm -rf results/paper && mv results/paper.tmp results/paper
-	$(BIN)/pmdc report results/paper
+	$(BIN)/pmdc report results/paper --update README.md
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks

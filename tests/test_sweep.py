@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from pmdc.cli import main
 from pmdc.report import collect, write_report
 from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
 
@@ -77,6 +78,40 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
     for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC", "fixed-gain PD, grid-tuned"):
         assert f"| {label} | -0.0" in report
     assert "ratio PMDC (SBSP) / SAC" in report
+    assert "**32 of 32 runs finished** (seeds 0, 1 complete)" in report
+
+
+def test_report_update_copies_the_tables_into_a_readme(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(
+        "# Results\n\n<!-- pmdc:summary -->\nstale\n<!-- /pmdc:summary -->\n\nprose\n"
+        "<!-- pmdc:table-ii -->\n<!-- /pmdc:table-ii -->\nend\n"
+    )
+    assert main(["report", str(finished_sweep), "--update", str(readme)]) == 0
+    text = readme.read_text()
+    report = (finished_sweep / "REPORT.md").read_text()
+    assert text.startswith("# Results\n\n<!-- pmdc:summary -->\n**32 of 32 runs finished**")
+    assert "stale" not in text and "\nprose\n" in text and text.endswith("-->\nend\n")
+    table = report.split("<!-- pmdc:table-ii -->")[1].split("<!-- /pmdc:table-ii -->")[0]
+    assert "| PMDC (SBSP) | -0.0" in table and table in text
+
+
+def test_report_update_refuses_a_block_the_report_lacks_before_writing(
+    finished_sweep: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text("<!-- pmdc:table-iii -->\n<!-- /pmdc:table-iii -->\n")
+    report = finished_sweep / "REPORT.md"
+    report.unlink(missing_ok=True)
+    assert main(["report", str(finished_sweep), "--update", str(readme)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--update" in err and "table-iii" in err
+    assert "not among the report's: summary, table-ii, table-ii-iqm, table-i " in err
+    assert not report.exists()
+    assert main(["report", str(finished_sweep), "--update", str(tmp_path / "absent.md")]) == 2
+    assert "absent.md: no such file" in capsys.readouterr().err
 
 
 def test_a_second_run_skips_every_finished_run(finished_sweep: Path) -> None:
@@ -98,7 +133,7 @@ def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -
     (partial / "asac/paper-90-130/seed-0").mkdir(parents=True)
     (partial / "asac/paper-90-130/seed-0/config.json").write_text("{}")
     report = write_report(partial).read_text()
-    assert "**2 of 32 runs finished.**" in report
+    assert "**2 of 32 runs finished** (no seed complete)" in report
     assert "- `asac/paper-90-130/seed-0`: unfinished (0 steps so far)" in report
     assert "- `pmdc-absp/paper-250-290/seed-1`: missing" in report
     assert "(1/2 seeds)" in report and "no run finished" in report

@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import pmdc
@@ -16,9 +17,12 @@ from pmdc.baseline import (
     evaluate_fixed_gains,
     tune_fixed_gains,
 )
+from pmdc.blocks import blocks, copy_blocks
 from pmdc.delays import PRESETS
 from pmdc.make import METHODS
+from pmdc.report import BLOCKS as REPORT_BLOCKS
 from pmdc.report import write_report
+from pmdc.rundir import atomic_write_text
 from pmdc.sac import SAC_PRESETS
 from pmdc.sweep import BACKENDS, ERROR_FILE, GRIDS, Outcome, run_sweep
 from pmdc.train import RunConfig, train
@@ -165,6 +169,13 @@ def build_parser() -> argparse.ArgumentParser:
         "report", help="write REPORT.md and figures (Tables I-II, Figs. 2-3) from a sweep"
     )
     report.add_argument("directory", help="a sweep directory from `pmdc reproduce`")
+    report.add_argument(
+        "--update",
+        metavar="FILE",
+        default=None,
+        help="then copy the report's tables into FILE's blocks of the same names, marked "
+        f"<!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (names: {', '.join(REPORT_BLOCKS)})",
+    )
 
     tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
     _add_env_arguments(tune)
@@ -265,8 +276,30 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    print(write_report(args.directory))
+    target = None if args.update is None else _update_target(args.update)
+    report = write_report(args.directory)
+    print(report)
+    if target is not None:
+        text = copy_blocks(report.read_text(), target, str(report), args.update)
+        atomic_write_text(args.update, text)
+        print(f"updated {', '.join(blocks(target, args.update))} in {args.update}")
     return 0
+
+
+def _update_target(path: str) -> str:
+    """The text of ``--update``'s file, once its blocks are known to be ones the report writes."""
+    if not Path(path).is_file():
+        raise ValueError(f"--update {path}: no such file")
+    text = Path(path).read_text()
+    names = blocks(text, path)
+    unknown = [name for name in names if name not in REPORT_BLOCKS]
+    if not names or unknown:
+        found = f"its block(s) {', '.join(unknown)} are" if unknown else "it has no block"
+        raise ValueError(
+            f"--update {path}: {found} not among the report's: {', '.join(REPORT_BLOCKS)} "
+            "(marked <!-- pmdc:NAME --> ... <!-- /pmdc:NAME -->)"
+        )
+    return text
 
 
 def _eval(args: argparse.Namespace) -> int:

@@ -28,11 +28,14 @@ from typing import Any
 
 import numpy as np
 
+from pmdc.blocks import mark
 from pmdc.evaluation import Evaluation
 from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_path, atomic_write_text
 from pmdc.sweep import ERROR_FILE, Grid, load_sweep
 
 REPORT_FILE = "REPORT.md"
+#: The marked blocks of ``REPORT.md`` that ``pmdc report --update FILE`` copies into ``FILE``.
+BLOCKS = ("summary", "table-ii", "table-ii-iqm", "table-i")
 TABLE_I_STEPS = 80_000
 
 LABELS = {
@@ -542,6 +545,19 @@ def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:
     return lines
 
 
+def _complete_seeds(runs: Sequence[Run]) -> str:
+    """Which seeds have every run finished: "seeds 0–2 complete"."""
+    seeds = sorted({run.seed for run in runs})
+    complete = [s for s in seeds if all(r.status == "finished" for r in runs if r.seed == s)]
+    if not complete:
+        return "no seed complete"
+    if len(complete) > 2 and complete == list(range(complete[0], complete[-1] + 1)):
+        named = f"{complete[0]}–{complete[-1]}"
+    else:
+        named = ", ".join(map(str, complete))
+    return f"seed{'s' if len(complete) > 1 else ''} {named} complete"
+
+
 def _machine() -> str:
     model = platform.processor() or platform.machine()
     cpuinfo = Path("/proc/cpuinfo")
@@ -576,11 +592,17 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         f"{seeds} seeds, {grid.eval_episodes} evaluation episodes per run. "
         f"Machine: {_machine()}.",
         "",
-        f"**{len(finished)} of {len(runs)} runs finished.** Their training wall time adds up to "
-        f"{sum(run.summary['wall_time'] for run in finished) / 3600:.2f} h of one core each "
-        "(runs share the machine's cores, one run per core).",
-        "",
-        _cost_against_paper(grid, cells),
+        *mark(
+            "summary",
+            [
+                f"**{len(finished)} of {len(runs)} runs finished** ({_complete_seeds(runs)}). "
+                "Their training wall time adds up to "
+                f"{sum(run.summary['wall_time'] for run in finished) / 3600:.2f} h of one core "
+                "each (runs share the machine's cores, one run per core).",
+                "",
+                _cost_against_paper(grid, cells),
+            ],
+        ),
         "",
     ]
     absent = [run for run in runs if run.status != "finished"]
@@ -607,12 +629,12 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "Per-step reward (m) over the held-out evaluation episodes of each finished run, "
         "mean ± std pooled over seeds (the paper's form):",
         "",
-        *paper,
+        *mark("table-ii", paper),
         "",
         "Interquartile mean over seeds of each run's mean reward, with its 95% stratified "
         "bootstrap confidence interval (rliable):",
         "",
-        *iqm,
+        *mark("table-ii-iqm", iqm),
         "",
         "## Table I: wall time",
         "",
@@ -620,7 +642,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "machine's CPU, one core per run; the paper: the mean of 3 runs on an RTX 3080), and "
         "the ratios between methods, which do not depend on the hardware:",
         "",
-        *table_i(grid, cells),
+        *mark("table-i", table_i(grid, cells)),
         "",
         "## Best test trajectories (Fig. 3 g–i)",
         "",

@@ -1,0 +1,71 @@
+"""Marked blocks of Markdown: named spans that one file publishes and another copies.
+
+A block is the lines between ``<!-- pmdc:NAME -->`` and ``<!-- /pmdc:NAME -->`` (HTML comments,
+invisible once rendered). ``pmdc report`` marks its tables so, and ``pmdc report DIR --update
+README.md`` copies them into the README's blocks of the same names: the tables a README shows
+are then the report's, never a hand copy that has drifted.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+
+_MARKER = re.compile(r"^<!-- (/?)pmdc:([a-z0-9-]+) -->$")
+
+
+def mark(name: str, lines: Sequence[str]) -> list[str]:
+    """``lines`` as the block ``name``."""
+    return [f"<!-- pmdc:{name} -->", *lines, f"<!-- /pmdc:{name} -->"]
+
+
+def blocks(text: str, source: str) -> dict[str, tuple[int, int]]:
+    """Each block's name and the line numbers (0-based) of its opening and closing markers.
+
+    Raises:
+        ValueError: naming ``source`` and the line, for a block opened twice, left open, closed
+            without being opened, or opened inside another.
+    """
+    found: dict[str, tuple[int, int]] = {}
+    open_name, open_line = None, 0
+    for number, line in enumerate(text.splitlines()):
+        match = _MARKER.match(line.strip())
+        if not match:
+            continue
+        closing, name = match.group(1) == "/", match.group(2)
+        where = f"{source}, line {number + 1}"
+        if not closing and open_name is not None:
+            raise ValueError(f"{where}: block {name!r} opens inside block {open_name!r}")
+        if not closing and name in found:
+            raise ValueError(f"{where}: block {name!r} appears twice")
+        if closing and name != open_name:
+            raise ValueError(f"{where}: block {name!r} closes without being open")
+        if closing:
+            found[name] = (open_line, number)
+            open_name = None
+        else:
+            open_name, open_line = name, number
+    if open_name is not None:
+        raise ValueError(f"{source}, line {open_line + 1}: block {open_name!r} is never closed")
+    return found
+
+
+def copy_blocks(source_text: str, target_text: str, source: str, target: str) -> str:
+    """``target_text`` with each of its blocks replaced by the same-named block of the source.
+
+    Raises:
+        ValueError: for a malformed file (see :func:`blocks`), or a block of the target that the
+            source lacks.
+    """
+    published, wanted = blocks(source_text, source), blocks(target_text, target)
+    missing = sorted(set(wanted) - set(published))
+    if missing:
+        raise ValueError(
+            f"{target}: block(s) {', '.join(missing)} are not in {source}, which has: "
+            + (", ".join(published) or "none")
+        )
+    source_lines, target_lines = source_text.splitlines(), target_text.splitlines()
+    for name, (begin, end) in sorted(wanted.items(), key=lambda item: -item[1][0]):
+        first, last = published[name]
+        target_lines[begin + 1 : end] = source_lines[first + 1 : last]
+    return "\n".join(target_lines) + ("\n" if target_text.endswith("\n") else "")
