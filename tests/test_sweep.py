@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from pmdc.cli import main
-from pmdc.report import collect, write_report
+from pmdc.report import Run, _failed_episodes, collect, write_report
 from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
@@ -79,6 +79,17 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
         assert f"| {label} | -0.0" in report
     assert "ratio PMDC (SBSP) / SAC" in report
     assert "**32 of 32 runs finished** (seeds 0, 1 complete)" in report
+    failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
+    assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
+
+
+def test_a_failed_episode_is_one_far_over_its_runs_median(tmp_path: Path) -> None:
+    errors = [0.02] * 9 + [0.059]  # median 0.02: an episode over 0.06 has failed
+    metrics = [{"mean_tracking_error": str(e), "ensemble_variance": ""} for e in errors]
+    run = Run("sac", "none", 0, tmp_path, "finished", metrics=metrics)
+    assert _failed_episodes(run) == (0, 0.0)
+    metrics[-1] = {"mean_tracking_error": "0.061", "ensemble_variance": "2.5"}
+    assert _failed_episodes(run) == (1, 2.5)
 
 
 def test_report_update_copies_the_tables_into_a_readme(
@@ -108,7 +119,9 @@ def test_report_update_refuses_a_block_the_report_lacks_before_writing(
     assert main(["report", str(finished_sweep), "--update", str(readme)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--update" in err and "table-iii" in err
-    assert "not among the report's: summary, table-ii, table-ii-iqm, table-i " in err
+    assert (
+        "not among the report's: summary, table-ii, table-ii-iqm, failed-episodes, table-i " in err
+    )
     assert not report.exists()
     assert main(["report", str(finished_sweep), "--update", str(tmp_path / "absent.md")]) == 2
     assert "absent.md: no such file" in capsys.readouterr().err

@@ -35,8 +35,10 @@ from pmdc.sweep import ERROR_FILE, Grid, load_sweep
 
 REPORT_FILE = "REPORT.md"
 #: The marked blocks of ``REPORT.md`` that ``pmdc report --update FILE`` copies into ``FILE``.
-BLOCKS = ("summary", "table-ii", "table-ii-iqm", "table-i")
+BLOCKS = ("summary", "table-ii", "table-ii-iqm", "failed-episodes", "table-i")
 TABLE_I_STEPS = 80_000
+#: A training episode has failed when its tracking error is over this multiple of its run's median.
+FAILED_EPISODE = 3.0
 
 LABELS = {
     "pmdc": "PMDC (SBSP)",
@@ -323,6 +325,33 @@ def table_ii(grid: Grid, cells: _Cells) -> tuple[list[str], list[str]]:
     return lines, _table(["method", *labels], iqm_rows)
 
 
+def _failed_episodes(run: Run) -> tuple[int, float]:
+    """A run's failed training episodes and its ensemble's peak variance (0 without one).
+
+    An episode has failed when its tracking error is over ``FAILED_EPISODE`` × the run's median.
+    """
+    errors = np.array([float(row["mean_tracking_error"]) for row in run.metrics])
+    variances = [float(row.get("ensemble_variance") or 0) for row in run.metrics]
+    failed = int(np.sum(errors > FAILED_EPISODE * np.median(errors))) if errors.size else 0
+    return failed, max(variances, default=0.0)
+
+
+def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
+    """Per cell, each seed's count of failed training episodes, and the ensemble's peak variance."""
+    labels = [DELAY_LABELS.get(delay, delay) for delay in grid.delays]
+    rows = []
+    for method in (m for m in ("pmdc", "pmdc-absp", "asac", "sac") if m in grid.methods):
+        row = [LABELS[method]]
+        for delay in grid.delays:
+            runs = [run for run in cells.get(method, delay) if run.metrics]
+            counts = [_failed_episodes(run) for run in runs]
+            cell = ", ".join(str(failed) for failed, _ in counts) or "–"
+            peak = max((variance for _, variance in counts), default=0.0)
+            row.append(cell + (f" (peak variance {peak:.2g})" if peak > 0 else ""))
+        rows.append(row)
+    return _table(["method", *labels], rows)
+
+
 def _curve(run: Run, edges: np.ndarray) -> np.ndarray:
     """``-mean_tracking_error`` averaged within each step bin (NaN where a bin is empty)."""
     steps = np.array([float(row["env_steps"]) for row in run.metrics])
@@ -354,6 +383,17 @@ def _mean_band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(count >= 2, half, 0.0)
 
 
+def _fitted_limits(values: np.ndarray) -> tuple[float, float]:
+    """Y-limits around ``values`` (NaN ignored) with a quarter of their range spare each side.
+
+    The training curves' axes are fitted to the means, not to the bands: a band over two or three
+    seeds is wide (Student's t), and one seed's bad episodes would flatten every curve.
+    """
+    low, high = float(np.nanmin(values)), float(np.nanmax(values))
+    spare = max(0.25 * (high - low), 1e-3)
+    return low - spare, high + spare
+
+
 def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
     """Fig. 3 (a–c) SBSP vs ABSP and (d–f) PMDC vs A-SAC vs SAC, per delay; False if empty."""
     import matplotlib.pyplot as plt
@@ -370,6 +410,7 @@ def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
             axis = axes[row][column]
             letter = "abcdefghi"[row * len(grid.delays) + column] if len(grid.delays) == 3 else ""
             axis.set_title(f"({letter}) {DELAY_LABELS.get(delay, delay)}" if letter else delay)
+            shown: list[np.ndarray] = []  # the mean curves, which the y-axis is fitted to
             for method in methods:
                 runs = [run for run in cells.get(method, delay) if run.metrics]
                 if not runs:
@@ -382,16 +423,24 @@ def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
                 axis.fill_between(
                     centres, mean - half, mean + half, color=line.get_color(), alpha=0.2
                 )
+                shown.append(mean)
                 drawn = True
             pd = cells.get("pd", delay)
             if row == 1 and pd:
-                axis.axhline(pooled_reward(pd)[0], color="grey", linestyle="--", label=LABELS["pd"])
+                level = pooled_reward(pd)[0]
+                axis.axhline(level, color="grey", linestyle="--", label=LABELS["pd"])
+                shown.append(np.array([level]))
+            if shown:
+                axis.set_ylim(*_fitted_limits(np.concatenate(shown)))
             axis.set_xlabel("environment steps")
             axis.set_ylabel("reward per step (m)")
             axis.grid(alpha=0.3)
             if axis.get_legend_handles_labels()[0]:
                 axis.legend(fontsize=7)
-    figure.suptitle("Training curves: -tracking error per episode, mean over seeds, 95% band")
+    figure.suptitle(
+        "Training curves: -tracking error per episode, mean over seeds, 95% band "
+        "(axes fitted to the means)"
+    )
     figure.tight_layout()
     _save(figure, path)
     return drawn
@@ -635,6 +684,14 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "bootstrap confidence interval (rliable):",
         "",
         *mark("table-ii-iqm", iqm),
+        "",
+        "## Failed training episodes",
+        "",
+        f"Training episodes whose tracking error is over {FAILED_EPISODE:g}× their run's median, "
+        "per seed in order, and the largest ensemble variance of any episode (the members' variance per "
+        "prediction; Fig. 2 shows its typical level):",
+        "",
+        *mark("failed-episodes", table_failed_episodes(grid, cells)),
         "",
         "## Table I: wall time",
         "",
