@@ -2,9 +2,11 @@
 
 Records one real episode of ``pmdc/LocalRemotePointMass-v0`` through the delay channel (constant
 action delay alpha, observation delay 1-5 steps), then replays its observations, at their true
-times, into both predictors built on the same untrained ensemble (training does not change the
-cost of a call), timing every step. Prints median and 99th percentile microseconds per step and
-the model evaluations per episode, and last the ABSP/SBSP ratio of medians at alpha = 24.
+times, into both predictors built on the same ensemble, timing every step. The ensemble is
+first trained for a few gradient steps on random-gain transitions: an untrained one skips its
+networks and predicts no change, which would time nothing. Prints median and 99th percentile
+microseconds per step and the model evaluations per episode, and last the ABSP/SBSP ratio of
+medians at alpha = 24.
 
     python benchmarks/predictor_cost.py [--episodes 20]
 """
@@ -46,13 +48,29 @@ def record_episode(alpha: int, seed: int) -> tuple[np.ndarray, list[Arrival]]:
     return first, steps
 
 
+def trained_model(steps: int = 50) -> EnsembleDynamics:
+    """The paper's ensemble after ``steps`` gradient steps on 1,000 random-gain transitions."""
+    model = EnsembleDynamics(12, 2, seed=0, state_features=LocalRemoteEnv.model_features)
+    env = gym.make("pmdc/LocalRemotePointMass-v0")
+    rng = np.random.default_rng(0)
+    observation, _ = env.reset(seed=0)
+    while len(model) < model.config.learning_starts:
+        action = rng.uniform(-1.0, 1.0, size=2)
+        following, _, terminated, truncated, _ = env.step(action)
+        model.add(observation, action, following)
+        observation = env.reset()[0] if terminated or truncated else following
+    for _ in range(steps):
+        model.train_step()
+    return model
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
     args = parser.parse_args()
     torch.set_num_threads(1)
 
-    model = EnsembleDynamics(12, 2, seed=0, state_features=LocalRemoteEnv.model_features)
+    model = trained_model()
     ratio = float("nan")
     for alpha in (8, 16, 24):
         episodes = [record_episode(alpha, seed) for seed in range(args.episodes)]

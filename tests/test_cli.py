@@ -32,6 +32,8 @@ def test_tune_pd_prints_the_best_gains_on_held_out_seeds(
             "control_period_ms must be a positive multiple",
         ),
         (["tune-pd", "--env", POINT_MASS, "--eval-episodes", "0"], "--eval-episodes must be >= 1"),
+        (["eval", "--kp", "9", "--kd", "0", "--seed", "-1"], "seed must be an integer >= 0"),
+        (["delays", "--control-period-ms", "3"], "control_period_ms must be a positive multiple"),
     ],
 )
 def test_bad_input_exits_with_a_one_line_error(
@@ -75,6 +77,10 @@ def test_reproduce_and_report_refuse_bad_input_in_one_line(
 ) -> None:
     assert main(["report", str(tmp_path)]) == 2
     assert "is not a sweep directory (no sweep.json)" in capsys.readouterr().err
+    (tmp_path / "sweep.json").write_text('{"grid": {}}')
+    assert main(["report", str(tmp_path)]) == 2
+    assert "sweep.json' is not a sweep record" in capsys.readouterr().err
+    (tmp_path / "sweep.json").unlink()
     argv = ["reproduce", "--grid", "quick", "--out", str(tmp_path / "sweep")]
     assert main([*argv, "--steps", "0"]) == 2
     assert "steps must be an integer >= 1, got 0" in capsys.readouterr().err

@@ -68,6 +68,11 @@ def test_a_directory_with_another_run_is_refused(tmp_path: Path) -> None:
     (tmp_path / "other" / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="exists and is not a pmdc run directory"):
         train(quick(), tmp_path / "other", progress=False)
+    with pytest.raises(ValueError, match=r"notes\.txt' is a file, not a run directory"):
+        train(quick(), tmp_path / "other" / "notes.txt", progress=False)
+    (tmp_path / "config.json").write_text("{")
+    with pytest.raises(ValueError, match=r"config\.json' is not valid JSON"):
+        train(quick(steps=100), tmp_path, resume=True, progress=False)
 
 
 @pytest.mark.parametrize(
@@ -76,6 +81,7 @@ def test_a_directory_with_another_run_is_refused(tmp_path: Path) -> None:
         ({"method": "ppo"}, "method must be one of"),
         ({"delay": "paper-1-2"}, "delay must be one of"),
         ({"steps": 0}, "steps must be an integer >= 1, got 0"),
+        ({"seed": -1}, "seed must be an integer >= 0, got -1"),
         ({"preset": "huge"}, "preset must be one of"),
     ],
 )

@@ -104,7 +104,7 @@ def evaluate_fixed_gains(
 
     Raises:
         ValueError: for an unknown environment or delay preset, gains outside the
-            environment's bounds or ``episodes < 1``, before any episode runs.
+            environment's bounds, ``episodes < 1`` or ``seed < 0``, before any episode runs.
     """
     return tune_fixed_gains(
         env_id, [kp], [kd], episodes=episodes, seed=seed, delay=delay, env_kwargs=env_kwargs
@@ -127,9 +127,10 @@ def tune_fixed_gains(
 
     Raises:
         ValueError: for an unknown environment or delay preset, an empty grid, a gain outside
-            the environment's bounds or ``episodes < 1``, before any episode runs.
+            the environment's bounds, ``episodes < 1`` or ``seed < 0``, before any episode runs.
     """
     check_integer("episodes", episodes, minimum=1)
+    check_integer("seed", seed, minimum=0)
     if len(kp_grid) == 0 or len(kd_grid) == 0:
         raise ValueError(
             f"kp_grid and kd_grid must be non-empty, got {list(kp_grid)} and {list(kd_grid)}"

@@ -19,6 +19,7 @@ from pmdc.baseline import (
 )
 from pmdc.blocks import blocks, copy_blocks
 from pmdc.delays import PRESETS
+from pmdc.envs.base import substeps_for
 from pmdc.make import METHODS
 from pmdc.report import BLOCKS as REPORT_BLOCKS
 from pmdc.report import write_report
@@ -204,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _delays(args: argparse.Namespace) -> int:
+    substeps_for(args.control_period_ms)  # refuses a period that is not a multiple of 2 ms
     for preset in PRESETS.values():
         print(preset.describe(args.control_period_ms))
     return 0

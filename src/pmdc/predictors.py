@@ -110,6 +110,9 @@ class StatePredictor(ABC):
 class SBSP(StatePredictor):
     """State-Buffer based State Prediction (Algorithm 1): ``alpha + T`` calls per episode.
 
+    (``T`` counts the agent's steps, which run up to the observation delay past the
+    environment's episode, while its last observations arrive.)
+
     The future-state buffer ``F`` holds a prediction for every time from the newest observation
     to ``now + alpha``. At reset ``alpha`` calls fill it from ``s_0``; afterwards each step makes
     one call, from the newest buffered state and the action just chosen. When a real observation

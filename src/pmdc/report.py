@@ -11,7 +11,7 @@ Figures of merit, measured at the environment whatever a method's view rewards:
   mean ± std pooled over the seeds' episodes (the paper's form), and the interquartile mean of
   the seeds' means with a 95% stratified-bootstrap confidence interval (rliable).
 * Table I: training wall time, scaled to 80k steps, and model evaluations per episode.
-* Fig. 3 (a–f): ``-mean_tracking_error`` per training episode against environment steps, the
+* Fig. 3 (a–f): ``-mean_tracking_error`` per training episode against training steps, the
   mean over seeds with a 95% confidence band (Student's t over seeds).
 """
 
@@ -432,7 +432,7 @@ def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
                 shown.append(np.array([level]))
             if shown:
                 axis.set_ylim(*_fitted_limits(np.concatenate(shown)))
-            axis.set_xlabel("environment steps")
+            axis.set_xlabel("training steps")
             axis.set_ylabel("reward per step (m)")
             axis.grid(alpha=0.3)
             if axis.get_legend_handles_labels()[0]:
@@ -536,7 +536,7 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
             )
             drawn = True
     axis.set_yscale("log")
-    axis.set_xlabel("environment steps since the ensemble's first gradient step")
+    axis.set_xlabel("training steps since the ensemble's first gradient step")
     axis.set_ylabel("ensemble variance per prediction (m², m²/s²)")
     axis.set_title("Fig. 2: ensemble variance over the initial training period")
     axis.grid(alpha=0.3)
@@ -688,8 +688,8 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "## Failed training episodes",
         "",
         f"Training episodes whose tracking error is over {FAILED_EPISODE:g}× their run's median, "
-        "per seed in order, and the largest ensemble variance of any episode (the members' variance per "
-        "prediction; Fig. 2 shows its typical level):",
+        "per seed in order, and the largest ensemble variance of any episode (the members' "
+        "variance per prediction; Fig. 2 shows its typical level):",
         "",
         *mark("failed-episodes", table_failed_episodes(grid, cells)),
         "",

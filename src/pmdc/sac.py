@@ -6,7 +6,7 @@ tanh-squashed Gaussian policy), built for speed where SB3 pays per-operation ove
 
 * the twin critics are one :class:`~pmdc.nets.BatchedMLP` of two members, evaluated together;
 * the replay buffer is preallocated tensors, sampled with one indexing operation;
-* the target update is one fused ``torch._foreach_lerp_``; Adam runs fused;
+* the target update is one fused ``torch._foreach_lerp_``; the networks' Adam runs fused;
 * the actor's and the entropy coefficient's losses share one policy sample, and the critics'
   parameters are frozen while the actor's loss is back-propagated through them;
 * optionally (``bf16=True``) the matrix products run in bfloat16 under ``torch.autocast``,

@@ -201,7 +201,7 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
     jobs = grid.jobs(seeds)
     record = out / SWEEP_FILE
     if record.exists():
-        saved = json.loads(record.read_text())
+        saved = _read_record(record)
         if saved["grid"] != grid.as_dict():
             changed = sorted(
                 key for key, value in grid.as_dict().items() if saved["grid"].get(key) != value
@@ -220,9 +220,32 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
     return jobs
 
 
+def _read_record(record: Path) -> dict[str, Any]:
+    """A sweep's ``sweep.json``, or a ``ValueError`` naming it if it is not one."""
+    try:
+        saved = json.loads(record.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{str(record)!r} is not valid JSON: {error}") from None
+    if not (
+        isinstance(saved, dict)
+        and isinstance(saved.get("grid"), dict)
+        and isinstance(saved.get("seeds"), int)
+    ):
+        raise ValueError(f"{str(record)!r} is not a sweep record (a grid and its seeds)")
+    return saved
+
+
 def load_sweep(out: str | os.PathLike[str]) -> tuple[Grid, int]:
-    """The grid and number of seeds recorded in a sweep directory."""
-    saved = json.loads((Path(out) / SWEEP_FILE).read_text())
+    """The grid and number of seeds recorded in a sweep directory.
+
+    Raises:
+        ValueError: if its ``sweep.json`` is not a sweep record of a known grid's fields.
+    """
+    record = Path(out) / SWEEP_FILE
+    saved = _read_record(record)
+    unknown = sorted(set(saved["grid"]) - {f.name for f in dataclasses.fields(Grid)})
+    if unknown:
+        raise ValueError(f"{str(record)!r} has fields no grid has: {', '.join(unknown)}")
     fields: dict[str, Any] = {
         key: tuple(value) if isinstance(value, list) else value
         for key, value in saved["grid"].items()

@@ -15,9 +15,9 @@ A run directory holds:
 
 Runs are deterministic on the CPU for a given seed: episode ``k`` resets the environment and the
 channel with a seed drawn from ``(seed, k)``, and the learner's generator is checkpointed, so a
-run of N steps resumed to 2N gives the same metrics as 2N steps straight. ``steps`` is a lower
-bound: a run stops at the end of the episode in which it reaches it, since checkpoints are
-taken between episodes.
+run of N steps resumed to 2N gives the same metrics as 2N steps straight (wall times aside).
+``steps`` is a lower bound: a run stops at the end of the episode in which it reaches it, since
+checkpoints are taken between episodes.
 """
 
 from __future__ import annotations
@@ -111,6 +111,7 @@ class RunConfig:
                 )
         for name in ("steps", "checkpoint_every", "eval_episodes"):
             check_integer(name, getattr(self, name), minimum=1)
+        check_integer("seed", self.seed, minimum=0)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
 
@@ -145,8 +146,13 @@ class _Progress:
 def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | None:
     """Check the run directory before any work; the checkpoint to resume from, if any."""
     config_path, checkpoint_path = out / CONFIG, out / CHECKPOINT
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out {str(out)!r} is a file, not a run directory")
     if config_path.exists():
-        saved = json.loads(config_path.read_text())
+        try:
+            saved = json.loads(config_path.read_text())
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{str(config_path)!r} is not valid JSON: {error}") from None
         if not resume:
             raise ValueError(
                 f"out {str(out)!r} already holds a run; pass resume=True (--resume) to continue it"
