@@ -5,9 +5,9 @@ The ideal loop (the arm reaches its mocap target every step, ``x <- x + 0.05 a``
 ``Kp + 2 Kd < 40`` (Jury's test on ``z^2 - (1 - 0.05 (Kp + Kd)) z - 0.05 Kd``). This script
 checks that against the roots numerically, then measures each arm: the local arm makes a 3.6 cm
 step and holds still, the remote PD follows with fixed gains, and a gain pair counts as stable
-when the error has settled below 3 mm over the last 20 of 100 steps. It prints the largest stable Kp per
-Kd, whether the whole default gain box is stable, and last the measured critical P gain of
-FetchPush.
+when the error has settled below 3 mm over the last 20 of 100 steps. It prints the largest
+stable Kp per Kd, whether the whole default gain box is stable, and last the measured critical
+P gain of FetchPush.
 
     python benchmarks/pd_stability.py [--env pmdc/LocalRemotePointMass-v0]
 """
