@@ -1,0 +1,112 @@
+"""How well SBSP and ABSP predict along a trained PMDC run's own trajectories.
+
+Loads the final checkpoint of a finished ``pmdc`` or ``pmdc-absp`` run (its policy and its
+ensemble) and replays episodes with the policy as it trained (stochastic), the ensemble frozen.
+The run's own predictor drives the agent; the other one is fed the same actions and
+observations, on the same ensemble, alongside. Every prediction of ``s_{t + alpha}`` is compared
+with the true state the environment later reaches, beside holding the newest observation (what
+SAC acts on). Prints the median and 99th percentile error of the predicted remote gripper in
+millimetres for each, and last the ratio of each predictor's median error to holding's.
+
+    python benchmarks/prediction_in_run.py runs/paper/pmdc/paper-170-210/seed-0 [--episodes 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import pmdc  # noqa: F401  (registers the environments)
+from pmdc.delays import RandomDelay, get_preset
+from pmdc.predictors import ABSP, SBSP
+from pmdc.rundir import CHECKPOINT, CONFIG, is_finished
+from pmdc.sac import SAC, SACConfig
+from pmdc.wrappers import PredictiveDelayCorrection
+
+
+class TrueStates(gym.Wrapper[Any, Any, Any, Any]):
+    """Records the environment's own observations, by time, for the comparison."""
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(**kwargs)
+        self.states = [np.asarray(observation, dtype=np.float64)]
+        return observation, info
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        result = self.env.step(action)
+        self.states.append(np.asarray(result[0], dtype=np.float64))
+        return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path, help="a finished pmdc or pmdc-absp run directory")
+    parser.add_argument("--episodes", type=int, default=60)
+    args = parser.parse_args()
+    config = json.loads((args.run / CONFIG).read_text()) if (args.run / CONFIG).is_file() else {}
+    if config.get("method") not in ("pmdc", "pmdc-absp") or not is_finished(args.run):
+        parser.error(f"run {str(args.run)!r} is not a finished pmdc or pmdc-absp run")
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    torch.set_num_threads(1)
+
+    checkpoint = torch.load(args.run / CHECKPOINT, weights_only=False)
+    preset = get_preset(config["delay"])
+    truth = TrueStates(gym.make(config["env_id"]))
+    channel = RandomDelay(truth, preset.action_delay, preset.observation_delay, seed=10_000)
+    driving = "sbsp" if config["method"] == "pmdc" else "absp"
+    env = PredictiveDelayCorrection(channel, driving, learn=False, seed=0)
+    env.model.load_state_dict(checkpoint["dynamics"])
+    state_dim, alpha = channel.observation_space.shape[0], env.alpha
+    agent = SAC(env.observation_space.shape[0], 2, SACConfig(**config["sac"]), seed=0)
+    agent.load_state_dict(checkpoint["agent"])
+    shadow_kind = ABSP if driving == "sbsp" else SBSP
+    names = {driving: driving.upper(), "shadow": shadow_kind.__name__, "hold": "holding"}
+
+    errors: dict[str, list[float]] = {name: [] for name in names}
+    for episode in range(args.episodes):
+        obs, _ = env.reset(seed=10_000 + episode)
+        shadow = shadow_kind(env.model, alpha, channel.initial_action)
+        predictions = {driving: [obs[:state_dim]], "shadow": [shadow.reset(truth.states[0])]}
+        predictions["hold"] = [truth.states[0]]
+        latest, done, step = 0, False, 0
+        while not done:
+            action = agent.act(obs)
+            obs, _, terminated, truncated, info = env.step(action)
+            step += 1
+            time = step - info["observation_age"]
+            new = truth.states[time] if time > latest else None
+            latest = max(latest, time)
+            predictions[driving].append(obs[:state_dim])
+            predictions["shadow"].append(
+                shadow.step(action, new, time if new is not None else None)
+            )
+            predictions["hold"].append(truth.states[latest])
+            done = terminated or truncated
+        for name, made in predictions.items():
+            errors[name] += [
+                float(np.linalg.norm(prediction[0:3] - truth.states[n + alpha][0:3]))
+                for n, prediction in enumerate(made)
+                if n + alpha < len(truth.states)
+            ]
+    print(f"{args.run}: {config['method']} under {config['delay']}, alpha = {alpha}, "
+          f"{args.episodes} episodes; remote gripper error {alpha} steps ahead:")  # fmt: skip
+    medians = {}
+    for name, label in names.items():
+        median, p99 = np.percentile(np.array(errors[name]) * 1000, [50, 99])
+        medians[label] = median
+        print(f"  {label:8s} median {median:6.1f} mm, 99th percentile {p99:7.1f} mm")
+    print(
+        "median error / holding's: "
+        + ", ".join(f"{label} {medians[label] / medians['holding']:.2f}" for label in medians)
+    )
+
+
+if __name__ == "__main__":
+    main()
