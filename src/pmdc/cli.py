@@ -23,7 +23,7 @@ from pmdc.envs.base import substeps_for
 from pmdc.make import METHODS
 from pmdc.report import BLOCKS as REPORT_BLOCKS
 from pmdc.report import write_report
-from pmdc.rundir import atomic_write_text
+from pmdc.rundir import CONFIG, atomic_write_text
 from pmdc.sac import SAC_PRESETS
 from pmdc.sweep import BACKENDS, ERROR_FILE, GRIDS, Outcome, run_sweep
 from pmdc.train import RunConfig, train
@@ -223,6 +223,8 @@ def _train(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         parallel_env=args.parallel_env,
     )
+    if args.resume and not (Path(args.out) / CONFIG).is_file():
+        print(f"pmdc train: no run in {args.out} to resume; starting one", file=sys.stderr)
     try:
         summary = train(config, args.out, resume=args.resume, progress=args.progress)
     except KeyboardInterrupt:
