@@ -510,7 +510,7 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
     """
     import matplotlib.pyplot as plt
 
-    figure, axis = plt.subplots(figsize=(8, 3.8))
+    figure, axis = plt.subplots(figsize=(8, 4.2))
     window = max(grid.steps // 4, 1)
     edges = _step_bins(window)
     centres = (edges[:-1] + edges[1:]) / 2
@@ -524,21 +524,23 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
             ]
             if not curves:
                 continue
-            mean, half = _mean_band(np.array(curves))
+            # Variances spread over decades: the mean and band are taken over their logarithms.
+            mean, half = _mean_band(np.log10(np.array(curves)))
             label = f"{'SBSP' if method == 'pmdc' else 'ABSP'} {DELAY_LABELS.get(delay, delay)}"
-            axis.plot(centres, mean, style, color=f"C{colour}", label=f"{label} (n={len(curves)})")
+            axis.plot(
+                centres, 10**mean, style, color=f"C{colour}", label=f"{label} (n={len(curves)})"
+            )
             axis.fill_between(
-                centres,
-                np.maximum(mean - half, 1e-12),
-                mean + half,
-                color=f"C{colour}",
-                alpha=0.2,
+                centres, 10 ** (mean - half), 10 ** (mean + half), color=f"C{colour}", alpha=0.2
             )
             drawn = True
     axis.set_yscale("log")
     axis.set_xlabel("training steps since the ensemble's first gradient step")
-    axis.set_ylabel("ensemble variance per prediction (m², m²/s²)")
-    axis.set_title("Fig. 2: ensemble variance over the initial training period")
+    axis.set_ylabel("variance per prediction")
+    axis.set_title(
+        "Fig. 2: ensemble variance over the initial training period\n"
+        "(geometric mean over seeds, 95% band)"
+    )
     axis.grid(alpha=0.3)
     if drawn:
         axis.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
@@ -710,9 +712,9 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "",
         "## Ensemble variance (Fig. 2)",
         "",
-        "The members' variance per prediction, mean over seeds: SBSP (PMDC, solid) and ABSP "
-        "(dashed). Both train the same ensemble on the same kind of transitions; ABSP predicts "
-        "from the newest observation, SBSP also from its own earlier predictions.",
+        "The members' variance per prediction, geometric mean over seeds: SBSP (PMDC, solid) "
+        "and ABSP (dashed). Both train the same ensemble on the same kind of transitions; ABSP "
+        "predicts from the newest observation, SBSP also from its own earlier predictions.",
         "",
         "![ensemble variance](fig2_variance.png)" if drawn["fig2_variance.png"] else "None yet.",
         "",
