@@ -4,9 +4,11 @@ Loads the final checkpoint of a finished ``pmdc`` or ``pmdc-absp`` run (its poli
 ensemble) and replays episodes with the policy as it trained (stochastic), the ensemble frozen.
 The run's own predictor drives the agent; the other one is fed the same actions and
 observations, on the same ensemble, alongside. Every prediction of ``s_{t + alpha}`` is compared
-with the true state the environment later reaches, beside holding the newest observation (what
-SAC acts on). Prints the median and 99th percentile error of the predicted remote gripper in
-millimetres for each, and last the ratio of each predictor's median error to holding's.
+with the true state the environment later reaches (predictions for times past the episode's
+end are left out), beside holding the newest observation (what SAC acts on). Episodes use
+seeds from 10,000, away from training's. Prints the median and 99th percentile error of the
+predicted remote gripper in millimetres for each, and last the ratio of each predictor's median
+error to holding's.
 
     python benchmarks/prediction_in_run.py runs/paper/pmdc/paper-170-210/seed-0 [--episodes 60]
 """
@@ -35,12 +37,12 @@ class TrueStates(gym.Wrapper[Any, Any, Any, Any]):
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         observation, info = self.env.reset(**kwargs)
-        self.states = [np.asarray(observation, dtype=np.float64)]
+        self.states = [np.array(observation, dtype=np.float64)]
         return observation, info
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         result = self.env.step(action)
-        self.states.append(np.asarray(result[0], dtype=np.float64))
+        self.states.append(np.array(result[0], dtype=np.float64))
         return result
 
 
@@ -59,12 +61,13 @@ def main() -> None:
     checkpoint = torch.load(args.run / CHECKPOINT, weights_only=False)
     preset = get_preset(config["delay"])
     truth = TrueStates(gym.make(config["env_id"]))
-    channel = RandomDelay(truth, preset.action_delay, preset.observation_delay, seed=10_000)
+    channel = RandomDelay(truth, preset.action_delay, preset.observation_delay)
     driving = "sbsp" if config["method"] == "pmdc" else "absp"
     env = PredictiveDelayCorrection(channel, driving, learn=False, seed=0)
     env.model.load_state_dict(checkpoint["dynamics"])
     state_dim, alpha = channel.observation_space.shape[0], env.alpha
-    agent = SAC(env.observation_space.shape[0], 2, SACConfig(**config["sac"]), seed=0)
+    obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    agent = SAC(obs_dim, action_dim, SACConfig(**config["sac"]), seed=0)
     agent.load_state_dict(checkpoint["agent"])
     shadow_kind = ABSP if driving == "sbsp" else SBSP
     names = {driving: driving.upper(), "shadow": shadow_kind.__name__, "hold": "holding"}

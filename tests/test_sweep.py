@@ -1,6 +1,7 @@
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -10,8 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from pmdc.blocks import blocks
 from pmdc.cli import main
-from pmdc.report import Run, _failed_episodes, collect, write_report
+from pmdc.report import BLOCKS, Run, _failed_episodes, collect, write_report
 from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
@@ -79,6 +81,7 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
         assert f"| {label} | -0.0" in report
     assert "ratio PMDC (SBSP) / SAC" in report
     assert "**32 of 32 runs finished** (seeds 0, 1 complete)" in report
+    assert tuple(blocks(report, "REPORT.md")) == BLOCKS  # what --update can copy
     failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
     assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
 
@@ -112,19 +115,20 @@ def test_report_update_copies_the_tables_into_a_readme(
 def test_report_update_refuses_a_block_the_report_lacks_before_writing(
     finished_sweep: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    sweep = tmp_path / "sweep"
+    shutil.copytree(finished_sweep, sweep, ignore=shutil.ignore_patterns("REPORT.md", "*.png"))
     readme = tmp_path / "README.md"
     readme.write_text("<!-- pmdc:table-iii -->\n<!-- /pmdc:table-iii -->\n")
-    report = finished_sweep / "REPORT.md"
-    report.unlink(missing_ok=True)
-    assert main(["report", str(finished_sweep), "--update", str(readme)]) == 2
+    assert main(["report", str(sweep), "--update", str(readme)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--update" in err and "table-iii" in err
-    assert (
-        "not among the report's: summary, table-ii, table-ii-iqm, failed-episodes, table-i " in err
-    )
-    assert not report.exists()
-    assert main(["report", str(finished_sweep), "--update", str(tmp_path / "absent.md")]) == 2
-    assert "absent.md: no such file" in capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--update {readme}: block(s) table-iii are not among" in err
+    assert err.endswith("summary, table-ii, table-ii-iqm, failed-episodes, table-i\n")
+    readme.write_text("no blocks here\n")
+    assert main(["report", str(sweep), "--update", str(readme)]) == 2
+    assert "the file has no block to update" in capsys.readouterr().err
+    assert main(["report", str(sweep), "--update", str(tmp_path)]) == 2
+    assert f"--update {tmp_path}: not a file" in capsys.readouterr().err
+    assert not (sweep / "REPORT.md").exists()
 
 
 def test_a_second_run_skips_every_finished_run(finished_sweep: Path) -> None:

@@ -113,9 +113,7 @@ def test_the_cli_trains_and_reports(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert main([*argv[:-2], "--steps", "-5", "--out", str(tmp_path / "bad")]) == 2
     assert "steps must be an integer >= 1, got -5" in capsys.readouterr().err
     assert main([*argv[:-2], "--out", str(tmp_path / "fresh"), "--resume"]) == 0
-    assert "no run in " + str(tmp_path / "fresh") + " to resume; starting one" in (
-        capsys.readouterr().err
-    )
+    assert f"no checkpoint in {tmp_path / 'fresh'}; starting from step 0" in capsys.readouterr().err
 
 
 def _children(pid: int) -> list[int]:

@@ -1,9 +1,13 @@
 """Marked blocks of Markdown: named spans that one file publishes and another copies.
 
 A block is the lines between ``<!-- pmdc:NAME -->`` and ``<!-- /pmdc:NAME -->`` (HTML comments,
-invisible once rendered). ``pmdc report`` marks its tables so, and ``pmdc report DIR --update
-README.md`` copies them into the README's blocks of the same names: the tables a README shows
-are then the report's, never a hand copy that has drifted.
+invisible once rendered), each marker alone on its line from its first column, outside fenced
+code. ``pmdc report`` marks its tables so, and ``pmdc report DIR --update README.md`` copies them
+into the README's blocks of the same names: the tables a README shows are then the report's,
+never a hand copy that has drifted.
+
+Lines are split on line feeds only, and a line's carriage return is kept, so that a CRLF file
+keeps its line ends and nothing outside the blocks changes.
 """
 
 from __future__ import annotations
@@ -11,7 +15,8 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-_MARKER = re.compile(r"^<!-- (/?)pmdc:([a-z0-9-]+) -->$")
+_MARKER = re.compile(r"<!-- (/?)pmdc:([a-z0-9-]+) -->")
+_NEAR_MISS = re.compile(r"\s*<!--\s*/?\s*pmdc:", re.IGNORECASE)  # a line meant as a marker
 
 
 def mark(name: str, lines: Sequence[str]) -> list[str]:
@@ -24,21 +29,34 @@ def blocks(text: str, source: str) -> dict[str, tuple[int, int]]:
 
     Raises:
         ValueError: naming ``source`` and the line, for a block opened twice, left open, closed
-            without being opened, or opened inside another.
+            without being opened, or opened inside another, and for a marker misspelt.
     """
     found: dict[str, tuple[int, int]] = {}
-    open_name, open_line = None, 0
-    for number, line in enumerate(text.splitlines()):
-        match = _MARKER.match(line.strip())
+    open_name, open_line, fenced = None, 0, False
+    for number, line in enumerate(text.split("\n")):
+        line = line.removesuffix("\r")
+        if line.lstrip().startswith("```"):
+            fenced = not fenced
+        if fenced:
+            continue
+        where = f"{source}, line {number + 1}"
+        match = _MARKER.fullmatch(line)
         if not match:
+            if _NEAR_MISS.match(line):
+                raise ValueError(
+                    f"{where}: {line.strip()!r} is not a block marker; write "
+                    "<!-- pmdc:NAME --> or <!-- /pmdc:NAME --> alone on the line, NAME in "
+                    "lower case"
+                )
             continue
         closing, name = match.group(1) == "/", match.group(2)
-        where = f"{source}, line {number + 1}"
         if not closing and open_name is not None:
             raise ValueError(f"{where}: block {name!r} opens inside block {open_name!r}")
         if not closing and name in found:
             raise ValueError(f"{where}: block {name!r} appears twice")
-        if closing and name != open_name:
+        if closing and open_name is not None and name != open_name:
+            raise ValueError(f"{where}: block {name!r} closes while block {open_name!r} is open")
+        if closing and open_name is None:
             raise ValueError(f"{where}: block {name!r} closes without being open")
         if closing:
             found[name] = (open_line, number)
@@ -53,6 +71,8 @@ def blocks(text: str, source: str) -> dict[str, tuple[int, int]]:
 def copy_blocks(source_text: str, target_text: str, source: str, target: str) -> str:
     """``target_text`` with each of its blocks replaced by the same-named block of the source.
 
+    The copied lines take the target's line ends (CRLF where its opening marker has one).
+
     Raises:
         ValueError: for a malformed file (see :func:`blocks`), or a block of the target that the
             source lacks.
@@ -64,8 +84,10 @@ def copy_blocks(source_text: str, target_text: str, source: str, target: str) ->
             f"{target}: block(s) {', '.join(missing)} are not in {source}, which has: "
             + (", ".join(published) or "none")
         )
-    source_lines, target_lines = source_text.splitlines(), target_text.splitlines()
+    source_lines = [line.removesuffix("\r") for line in source_text.split("\n")]
+    target_lines = target_text.split("\n")
     for name, (begin, end) in sorted(wanted.items(), key=lambda item: -item[1][0]):
         first, last = published[name]
-        target_lines[begin + 1 : end] = source_lines[first + 1 : last]
-    return "\n".join(target_lines) + ("\n" if target_text.endswith("\n") else "")
+        ending = "\r" if target_lines[begin].endswith("\r") else ""
+        target_lines[begin + 1 : end] = [line + ending for line in source_lines[first + 1 : last]]
+    return "\n".join(target_lines)

@@ -23,7 +23,7 @@ from pmdc.envs.base import substeps_for
 from pmdc.make import METHODS
 from pmdc.report import BLOCKS as REPORT_BLOCKS
 from pmdc.report import write_report
-from pmdc.rundir import CONFIG, atomic_write_text
+from pmdc.rundir import CHECKPOINT, atomic_path
 from pmdc.sac import SAC_PRESETS
 from pmdc.sweep import BACKENDS, ERROR_FILE, GRIDS, Outcome, run_sweep
 from pmdc.train import RunConfig, train
@@ -223,8 +223,8 @@ def _train(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         parallel_env=args.parallel_env,
     )
-    if args.resume and not (Path(args.out) / CONFIG).is_file():
-        print(f"pmdc train: no run in {args.out} to resume; starting one", file=sys.stderr)
+    if args.resume and not (Path(args.out) / CHECKPOINT).is_file():
+        print(f"pmdc train: no checkpoint in {args.out}; starting from step 0", file=sys.stderr)
     try:
         summary = train(config, args.out, resume=args.resume, progress=args.progress)
     except KeyboardInterrupt:
@@ -280,30 +280,45 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    target = None if args.update is None else _update_target(args.update)
+    if args.update is not None:
+        _check_update_target(args.update)
     report = write_report(args.directory)
     print(report)
-    if target is not None:
-        text = copy_blocks(report.read_text(), target, str(report), args.update)
-        atomic_write_text(args.update, text)
-        print(f"updated {', '.join(blocks(target, args.update))} in {args.update}")
+    if args.update is not None:
+        target = Path(args.update).resolve()  # a symbolic link stays one: its target is written
+        text = _read(target)  # again: the file may have been edited while the report was made
+        _check_update_target(args.update)
+        _write(target, copy_blocks(_read(report), text, str(report), args.update))
+        print(f"updated {', '.join(blocks(text, args.update))} in {args.update}")
     return 0
 
 
-def _update_target(path: str) -> str:
-    """The text of ``--update``'s file, once its blocks are known to be ones the report writes."""
+def _read(path: Path) -> str:
+    with path.open(encoding="utf-8", newline="") as file:  # newline="": keep CRLF as it is
+        return file.read()
+
+
+def _write(path: Path, text: str) -> None:
+    with atomic_path(path) as temporary, temporary.open("w", encoding="utf-8", newline="") as file:
+        file.write(text)
+
+
+def _check_update_target(path: str) -> None:
+    """Refuse an ``--update`` file whose blocks are not all ones the report writes."""
     if not Path(path).is_file():
-        raise ValueError(f"--update {path}: no such file")
-    text = Path(path).read_text()
-    names = blocks(text, path)
-    unknown = [name for name in names if name not in REPORT_BLOCKS]
-    if not names or unknown:
-        found = f"its block(s) {', '.join(unknown)} are" if unknown else "it has no block"
+        raise ValueError(f"--update {path}: not a file")
+    names = blocks(_read(Path(path)), path)
+    allowed = ", ".join(REPORT_BLOCKS)
+    if not names:
         raise ValueError(
-            f"--update {path}: {found} not among the report's: {', '.join(REPORT_BLOCKS)} "
-            "(marked <!-- pmdc:NAME --> ... <!-- /pmdc:NAME -->)"
+            f"--update {path}: the file has no block to update; mark one as "
+            f"<!-- pmdc:NAME --> ... <!-- /pmdc:NAME -->, NAME one of {allowed}"
         )
-    return text
+    unknown = [name for name in names if name not in REPORT_BLOCKS]
+    if unknown:
+        raise ValueError(
+            f"--update {path}: block(s) {', '.join(unknown)} are not among the report's: {allowed}"
+        )
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -359,7 +374,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
-    except (ValueError, TypeError, FileNotFoundError) as error:
+    except (ValueError, TypeError, OSError) as error:  # OSError: a file missing or unwritable
         print(f"pmdc {args.command}: error: {error}", file=sys.stderr)
         return 2
 

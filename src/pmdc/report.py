@@ -343,10 +343,11 @@ def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
     for method in (m for m in ("pmdc", "pmdc-absp", "asac", "sac") if m in grid.methods):
         row = [LABELS[method]]
         for delay in grid.delays:
-            runs = [run for run in cells.get(method, delay) if run.metrics]
-            counts = [_failed_episodes(run) for run in runs]
-            cell = ", ".join(str(failed) for failed, _ in counts) or "–"
-            peak = max((variance for _, variance in counts), default=0.0)
+            by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}
+            cell = ", ".join(
+                str(by_seed[seed][0]) if seed in by_seed else "–" for seed in range(cells.seeds)
+            )
+            peak = max((variance for _, variance in by_seed.values()), default=0.0)
             row.append(cell + (f" (peak variance {peak:.2g})" if peak > 0 else ""))
         rows.append(row)
     return _table(["method", *labels], rows)
@@ -690,7 +691,8 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "## Failed training episodes",
         "",
         f"Training episodes whose tracking error is over {FAILED_EPISODE:g}× their run's median, "
-        "per seed in order, and the largest ensemble variance of any episode (the members' "
+        "for seeds 0, 1, … in order (– where the seed's run has not finished), and the largest "
+        "ensemble variance of any episode (the members' "
         "variance per prediction; Fig. 2 shows its typical level):",
         "",
         *mark("failed-episodes", table_failed_episodes(grid, cells)),
