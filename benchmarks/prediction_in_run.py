@@ -5,10 +5,10 @@ ensemble) and replays episodes with the policy as it trained (stochastic), the e
 The run's own predictor drives the agent; the other one is fed the same actions and
 observations, on the same ensemble, alongside. Every prediction of ``s_{t + alpha}`` is compared
 with the true state the environment later reaches (predictions for times past the episode's
-end are left out), beside holding the newest observation (what SAC acts on). Episodes use
-seeds from 10,000, away from training's. Prints the median and 99th percentile error of the
-predicted remote gripper in millimetres for each, and last the ratio of each predictor's median
-error to holding's.
+end are left out), beside holding the newest observation (what SAC acts on). Episodes use seeds
+from 10,000, away from training's. Prints the gains the policy chose, the median and 99th
+percentile error of the predicted remote gripper in millimetres for each predictor, and last
+the ratio of each one's median error to holding's.
 
     python benchmarks/prediction_in_run.py runs/paper/pmdc/paper-170-210/seed-0 [--episodes 60]
 """
@@ -72,7 +72,9 @@ def main() -> None:
     shadow_kind = ABSP if driving == "sbsp" else SBSP
     names = {driving: driving.upper(), "shadow": shadow_kind.__name__, "hold": "holding"}
 
+    bounds = channel.unwrapped.gain_bounds
     errors: dict[str, list[float]] = {name: [] for name in names}
+    gains = []
     for episode in range(args.episodes):
         obs, _ = env.reset(seed=10_000 + episode)
         shadow = shadow_kind(env.model, alpha, channel.initial_action)
@@ -81,6 +83,7 @@ def main() -> None:
         latest, done, step = 0, False, 0
         while not done:
             action = agent.act(obs)
+            gains.append(bounds.gains_from_action(action))
             obs, _, terminated, truncated, info = env.step(action)
             step += 1
             time = step - info["observation_age"]
@@ -100,6 +103,10 @@ def main() -> None:
             ]
     print(f"{args.run}: {config['method']} under {config['delay']}, alpha = {alpha}, "
           f"{args.episodes} episodes; remote gripper error {alpha} steps ahead:")  # fmt: skip
+    kp, kd = np.array(gains).T
+    print(
+        f"  gains chosen: Kp {kp.mean():.1f} ± {kp.std():.1f}, Kd {kd.mean():.2f} ± {kd.std():.2f}"
+    )
     medians = {}
     for name, label in names.items():
         median, p99 = np.percentile(np.array(errors[name]) * 1000, [50, 99])
