@@ -467,19 +467,22 @@ def figure_trajectories(grid: Grid, cells: _Cells, path: Path) -> bool:
         run = min(runs, key=lambda run: run.seed)
         evaluation = Evaluation.load(run.directory / EVALUATION)
         best = evaluation.best_episode()
+        start = evaluation.local_positions[best, 0]  # displacements: the motion fills the axis
         for k, (coordinate, colour) in enumerate(zip("xyz", ("C0", "C1", "C2"), strict=True)):
             axis.plot(
-                evaluation.local_positions[best, :, k],
+                evaluation.local_positions[best, :, k] - start[k],
                 color=colour,
                 linestyle="--",
                 label=f"operator {coordinate}",
             )
             axis.plot(
-                evaluation.remote_positions[best, :, k], color=colour, label=f"remote {coordinate}"
+                evaluation.remote_positions[best, :, k] - start[k],
+                color=colour,
+                label=f"remote {coordinate}",
             )
         reward = evaluation.rewards[best].mean()
         axis.set_xlabel(f"step (seed {run.seed}, episode {best}, reward {reward:.4f} m)")
-        axis.set_ylabel("position (m)")
+        axis.set_ylabel("position from the operator's start (m)")
         axis.grid(alpha=0.3)
         axis.legend(fontsize=6, ncol=2)
         drawn = True
