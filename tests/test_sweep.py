@@ -13,7 +13,14 @@ import pytest
 
 from pmdc.blocks import blocks
 from pmdc.cli import main
-from pmdc.report import BLOCKS, Run, _failed_episodes, collect, write_report
+from pmdc.report import (
+    BLOCKS,
+    Run,
+    _failed_episodes,
+    collect,
+    improvement_probability,
+    write_report,
+)
 from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
@@ -82,8 +89,16 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
     assert "ratio PMDC (SBSP) / SAC" in report
     assert "**32 of 32 runs finished** (seeds 0, 1 complete)" in report
     assert tuple(blocks(report, "REPORT.md")) == BLOCKS  # what --update can copy
+    assert "| PMDC (SBSP) > A-SAC | " in report and "(p = " in report
     failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
     assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
+
+
+def test_the_probability_of_improvement_and_its_exact_p_value() -> None:
+    assert improvement_probability([3.0, 4.0, 5.0], [0.0, 1.0, 2.0]) == pytest.approx((1.0, 0.1))
+    assert improvement_probability([0.0, 1.0, 2.0], [3.0, 4.0, 5.0]) == pytest.approx((0.0, 0.1))
+    probability, p_value = improvement_probability([1.0, 3.0], [2.0, 2.0])
+    assert probability == 0.5 and p_value == pytest.approx(1.0)
 
 
 def test_a_failed_episode_is_one_far_over_its_runs_median(tmp_path: Path) -> None:
@@ -122,7 +137,7 @@ def test_report_update_refuses_a_block_the_report_lacks_before_writing(
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"--update {readme}: block(s) table-iii are not among" in err
-    assert err.endswith("summary, table-ii, table-ii-iqm, failed-episodes, table-i\n")
+    assert err.endswith("summary, table-ii, table-ii-iqm, comparisons, failed-episodes, table-i\n")
     readme.write_text("no blocks here\n")
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
     assert "the file has no block to update" in capsys.readouterr().err

@@ -21,6 +21,7 @@ import csv
 import json
 import os
 import platform
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +36,7 @@ from pmdc.sweep import ERROR_FILE, Grid, load_sweep
 
 REPORT_FILE = "REPORT.md"
 #: The marked blocks of ``REPORT.md`` that ``pmdc report --update FILE`` copies into ``FILE``.
-BLOCKS = ("summary", "table-ii", "table-ii-iqm", "failed-episodes", "table-i")
+BLOCKS = ("summary", "table-ii", "table-ii-iqm", "comparisons", "failed-episodes", "table-i")
 TABLE_I_STEPS = 80_000
 #: A training episode has failed when its tracking error is over this multiple of its run's median.
 FAILED_EPISODE = 3.0
@@ -185,8 +186,6 @@ def pooled_reward(runs: Sequence[Run]) -> tuple[float, float]:
 
 def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, float]:
     """Interquartile mean of ``scores`` (one per seed) and its 95% bootstrap interval."""
-    import warnings
-
     from rliable import library, metrics
 
     # rliable's stratified bootstrap draws from NumPy's global generator, whatever random_state
@@ -207,6 +206,53 @@ def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, 
         float(interval["scores"][0, 0]),
         float(interval["scores"][1, 0]),
     )
+
+
+def improvement_probability(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
+    """P(X > Y) from one score per run of each method, and the exact Mann-Whitney p-value.
+
+    P(X > Y) is the chance that a run of X scores higher than a run of Y, ties counting half:
+    the U statistic over ``len(x) * len(y)``, rliable's "probability of improvement". The
+    p-value is the exact two-sided test that both come from one distribution. It is used in
+    place of a bootstrap interval, which for runs that do not overlap is [1, 1] whatever their
+    number; the test's smallest p-value shows what few seeds can show (0.33 for 2 against 2,
+    0.1 for 3 against 3, 0.008 for 5 against 5).
+    """
+    from scipy import stats
+
+    test = stats.mannwhitneyu(x, y, alternative="two-sided", method="exact")
+    return float(test.statistic) / (len(x) * len(y)), float(test.pvalue)
+
+
+#: The comparisons the report makes: the paper's claims, and the methods against the PD.
+COMPARISONS = (
+    ("pmdc", "asac"),
+    ("pmdc", "sac"),
+    ("asac", "sac"),
+    ("pmdc-absp", "pmdc"),
+    ("pmdc-absp", "asac"),
+    ("pmdc-absp", "pd"),
+)
+
+
+def table_comparisons(grid: Grid, cells: _Cells) -> list[str]:
+    """P(X > Y) and its p-value for each pair of :data:`COMPARISONS`, per delay."""
+    labels = [DELAY_LABELS.get(delay, delay) for delay in grid.delays]
+    present = set(_row_methods(grid))
+    rows = []
+    for better, worse in (pair for pair in COMPARISONS if set(pair) <= present):
+        row = [f"{LABELS[better]} > {LABELS[worse]}"]
+        for delay in grid.delays:
+            x = [run.summary["eval_reward_mean"] for run in cells.get(better, delay)]
+            y = [run.summary["eval_reward_mean"] for run in cells.get(worse, delay)]
+            if not x or not y:
+                row.append("–")
+                continue
+            probability, p_value = improvement_probability(x, y)
+            seeds = "" if len(x) == len(y) == cells.seeds else f", {len(x)} vs {len(y)} seeds"
+            row.append(f"{probability:.2f} (p = {p_value:.2g}{seeds})")
+        rows.append(row)
+    return _table(["comparison", *labels], rows)
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -371,8 +417,6 @@ def _step_bins(steps: int, episode_steps: int = 50) -> np.ndarray:
 
 def _mean_band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean over seeds (rows) and the half-width of its 95% t interval (0 for one seed)."""
-    import warnings
-
     from scipy import stats
 
     count = np.sum(~np.isnan(curves), axis=0)  # seeds with data in each step bin
@@ -690,6 +734,13 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "bootstrap confidence interval (rliable):",
         "",
         *mark("table-ii-iqm", iqm),
+        "",
+        "Probability of improvement: the chance that a run of the first method ends with a "
+        "higher reward than a run of the second (ties count half; 0.5 is even), and the exact "
+        "two-sided Mann-Whitney p-value. With few seeds p cannot be small: at best 0.33 for 2 "
+        "seeds against 2, 0.1 for 3 against 3, 0.008 for 5 against 5:",
+        "",
+        *mark("comparisons", table_comparisons(grid, cells)),
         "",
         "## Failed training episodes",
         "",
