@@ -23,7 +23,7 @@ from pmdc.envs.base import substeps_for
 from pmdc.make import METHODS
 from pmdc.report import BLOCKS as REPORT_BLOCKS
 from pmdc.report import write_report
-from pmdc.rundir import CHECKPOINT, atomic_path
+from pmdc.rundir import CHECKPOINT, atomic_write_text
 from pmdc.sac import SAC_PRESETS
 from pmdc.sweep import BACKENDS, ERROR_FILE, GRIDS, Outcome, run_sweep
 from pmdc.train import RunConfig, train
@@ -281,14 +281,13 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     if args.update is not None:
-        _check_update_target(args.update)
+        _update_target(args.update)
     report = write_report(args.directory)
     print(report)
     if args.update is not None:
+        text = _update_target(args.update)  # again: it may have been edited meanwhile
         target = Path(args.update).resolve()  # a symbolic link stays one: its target is written
-        text = _read(target)  # again: the file may have been edited while the report was made
-        _check_update_target(args.update)
-        _write(target, copy_blocks(_read(report), text, str(report), args.update))
+        atomic_write_text(target, copy_blocks(_read(report), text, str(report), args.update))
         print(f"updated {', '.join(blocks(text, args.update))} in {args.update}")
     return 0
 
@@ -298,16 +297,12 @@ def _read(path: Path) -> str:
         return file.read()
 
 
-def _write(path: Path, text: str) -> None:
-    with atomic_path(path) as temporary, temporary.open("w", encoding="utf-8", newline="") as file:
-        file.write(text)
-
-
-def _check_update_target(path: str) -> None:
-    """Refuse an ``--update`` file whose blocks are not all ones the report writes."""
+def _update_target(path: str) -> str:
+    """The text of the ``--update`` file, refused unless its blocks are all the report's."""
     if not Path(path).is_file():
         raise ValueError(f"--update {path}: not a file")
-    names = blocks(_read(Path(path)), path)
+    text = _read(Path(path))
+    names = blocks(text, path)
     allowed = ", ".join(REPORT_BLOCKS)
     if not names:
         raise ValueError(
@@ -319,6 +314,7 @@ def _check_update_target(path: str) -> None:
         raise ValueError(
             f"--update {path}: block(s) {', '.join(unknown)} are not among the report's: {allowed}"
         )
+    return text
 
 
 def _eval(args: argparse.Namespace) -> int:

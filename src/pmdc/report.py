@@ -237,7 +237,7 @@ COMPARISONS = (
 
 def table_comparisons(grid: Grid, cells: _Cells) -> list[str]:
     """P(X > Y) and its p-value for each pair of :data:`COMPARISONS`, per delay."""
-    labels = [DELAY_LABELS.get(delay, delay) for delay in grid.delays]
+    labels = _labels(grid.delays)
     present = set(_row_methods(grid))
     rows = []
     for better, worse in (pair for pair in COMPARISONS if set(pair) <= present):
@@ -253,6 +253,11 @@ def table_comparisons(grid: Grid, cells: _Cells) -> list[str]:
             row.append(f"{probability:.2f} (p = {p_value:.2g}{seeds})")
         rows.append(row)
     return _table(["comparison", *labels], rows)
+
+
+def _labels(delays: Sequence[str]) -> list[str]:
+    """Column headings: the paper's delay labels."""
+    return [DELAY_LABELS.get(delay, delay) for delay in delays]
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -274,7 +279,7 @@ def _wall_times(runs: Sequence[Run]) -> float:
 
 def table_i(grid: Grid, cells: _Cells) -> list[str]:
     """Wall time per 80k steps and the ratios between methods, beside the paper's; evaluations."""
-    labels = [DELAY_LABELS.get(delay, delay) for delay in grid.delays]
+    labels = _labels(grid.delays)
     header = [
         "method",
         *(f"{label}: ours" for label in labels),
@@ -344,7 +349,7 @@ def _columns(grid: Grid) -> list[str]:
 def table_ii(grid: Grid, cells: _Cells) -> tuple[list[str], list[str]]:
     """Final performance: mean ± std as the paper reports it, and the IQM with its 95% CI."""
     columns = _columns(grid)
-    labels = [DELAY_LABELS.get(delay, delay) for delay in columns]
+    labels = _labels(columns)
     paper_rows, iqm_rows = [], []
     for method in _row_methods(grid):
         paper_row, iqm_row = [LABELS[method]], [LABELS[method]]
@@ -384,9 +389,9 @@ def _failed_episodes(run: Run) -> tuple[int, float]:
 
 def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
     """Per cell, each seed's count of failed training episodes, and the ensemble's peak variance."""
-    labels = [DELAY_LABELS.get(delay, delay) for delay in grid.delays]
+    labels = _labels(grid.delays)
     rows = []
-    for method in (m for m in ("pmdc", "pmdc-absp", "asac", "sac") if m in grid.methods):
+    for method in (m for m in _row_methods(grid) if m != "pd"):
         row = [LABELS[method]]
         for delay in grid.delays:
             by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}

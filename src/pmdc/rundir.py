@@ -31,9 +31,17 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file renamed over it."""
-    with atomic_path(path) as temporary:
-        temporary.write_text(text)
+    """Write ``text`` to ``path`` (UTF-8, line ends as given) through a temporary file."""
+    with atomic_path(path) as temporary, temporary.open("w", encoding="utf-8", newline="") as file:
+        file.write(text)
+
+
+def read_json(path: str | os.PathLike[str]) -> Any:
+    """The JSON in ``path``; a ``ValueError`` naming the file if it is not JSON."""
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{str(path)!r} is not valid JSON: {error}") from None
 
 
 def atomic_write_json(path: str | os.PathLike[str], data: Any) -> None:

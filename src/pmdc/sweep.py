@@ -32,7 +32,7 @@ import pmdc
 from pmdc.baseline import KD_GRID, KP_GRID, FixedGainRunConfig, run_fixed_gains
 from pmdc.delays import PRESETS
 from pmdc.make import METHODS
-from pmdc.rundir import atomic_write_json, is_finished
+from pmdc.rundir import atomic_write_json, is_finished, read_json
 from pmdc.sac import SAC_PRESETS
 from pmdc.train import RunConfig
 from pmdc.validation import check_integer
@@ -222,10 +222,7 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
 
 def _read_record(record: Path) -> dict[str, Any]:
     """A sweep's ``sweep.json``, or a ``ValueError`` naming it if it is not one."""
-    try:
-        saved = json.loads(record.read_text())
-    except json.JSONDecodeError as error:
-        raise ValueError(f"{str(record)!r} is not valid JSON: {error}") from None
+    saved = read_json(record)
     if not (
         isinstance(saved, dict)
         and isinstance(saved.get("grid"), dict)

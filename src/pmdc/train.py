@@ -50,6 +50,7 @@ from pmdc.rundir import (
     atomic_path,
     atomic_write_json,
     atomic_write_text,
+    read_json,
 )
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
 from pmdc.validation import check_integer
@@ -149,10 +150,7 @@ def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | Non
     if out.exists() and not out.is_dir():
         raise ValueError(f"out {str(out)!r} is a file, not a run directory")
     if config_path.exists():
-        try:
-            saved = json.loads(config_path.read_text())
-        except json.JSONDecodeError as error:
-            raise ValueError(f"{str(config_path)!r} is not valid JSON: {error}") from None
+        saved = read_json(config_path)
         if not resume:
             raise ValueError(
                 f"out {str(out)!r} already holds a run; pass resume=True (--resume) to continue it"
