@@ -92,6 +92,9 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
     assert "| PMDC (SBSP) > A-SAC | " in report and "(p = " in report
     failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
     assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
+    seeds_table = report.split("<!-- pmdc:table-ii-seeds -->")[1].split("<!-- /pmdc:")[0]
+    assert seeds_table.count(", -0.0") == 16  # 16 finished cells, each with 2 seeds
+    assert "| SAC | -0.0" in seeds_table and seeds_table.rstrip().endswith("| – |")
 
 
 def test_the_probability_of_improvement_and_its_exact_p_value() -> None:
@@ -137,7 +140,9 @@ def test_report_update_refuses_a_block_the_report_lacks_before_writing(
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"--update {readme}: block(s) table-iii are not among" in err
-    assert err.endswith("summary, table-ii, table-ii-iqm, comparisons, failed-episodes, table-i\n")
+    assert err.endswith(
+        "summary, table-ii, table-ii-iqm, table-ii-seeds, comparisons, failed-episodes, table-i\n"
+    )
     readme.write_text("no blocks here\n")
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
     assert "the file has no block to update" in capsys.readouterr().err

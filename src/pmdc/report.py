@@ -36,7 +36,15 @@ from pmdc.sweep import ERROR_FILE, Grid, load_sweep
 
 REPORT_FILE = "REPORT.md"
 #: The marked blocks of ``REPORT.md`` that ``pmdc report --update FILE`` copies into ``FILE``.
-BLOCKS = ("summary", "table-ii", "table-ii-iqm", "comparisons", "failed-episodes", "table-i")
+BLOCKS = (
+    "summary",
+    "table-ii",
+    "table-ii-iqm",
+    "table-ii-seeds",
+    "comparisons",
+    "failed-episodes",
+    "table-i",
+)
 TABLE_I_STEPS = 80_000
 #: A training episode has failed when its tracking error is over this multiple of its run's median.
 FAILED_EPISODE = 3.0
@@ -387,6 +395,28 @@ def _failed_episodes(run: Run) -> tuple[int, float]:
     return failed, max(variances, default=0.0)
 
 
+def _per_seed(cells: _Cells, values: dict[int, str]) -> str:
+    """Each seed's value in seed order, ``–`` where the seed's run has not finished."""
+    return ", ".join(values.get(seed, "–") for seed in range(cells.seeds))
+
+
+def table_seeds(grid: Grid, cells: _Cells) -> list[str]:
+    """Per cell, each seed's mean evaluation reward: the values the IQM and comparisons use."""
+    columns = _columns(grid)
+    rows = []
+    for method in _row_methods(grid):
+        row = [LABELS[method]]
+        for delay in columns:
+            rewards = {
+                run.seed: f"{run.summary['eval_reward_mean']:.4f}"
+                for run in cells.get(method, delay)
+            }
+            expected = (method, delay) in cells.finished
+            row.append(_per_seed(cells, rewards) if expected else "–")
+        rows.append(row)
+    return _table(["method", *_labels(columns)], rows)
+
+
 def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
     """Per cell, each seed's count of failed training episodes, and the ensemble's peak variance."""
     labels = _labels(grid.delays)
@@ -395,9 +425,7 @@ def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
         row = [LABELS[method]]
         for delay in grid.delays:
             by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}
-            cell = ", ".join(
-                str(by_seed[seed][0]) if seed in by_seed else "–" for seed in range(cells.seeds)
-            )
+            cell = _per_seed(cells, {seed: str(failed) for seed, (failed, _) in by_seed.items()})
             peak = max((variance for _, variance in by_seed.values()), default=0.0)
             row.append(cell + (f" (peak variance {peak:.2g})" if peak > 0 else ""))
         rows.append(row)
@@ -739,6 +767,11 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "bootstrap confidence interval (rliable):",
         "",
         *mark("table-ii-iqm", iqm),
+        "",
+        "Each run's mean reward, for seeds 0, 1, … in order (– where the seed's run has not "
+        "finished):",
+        "",
+        *mark("table-ii-seeds", table_seeds(grid, cells)),
         "",
         "Probability of improvement: the chance that a run of the first method ends with a "
         "higher reward than a run of the second (ties count half; 0.5 is even), and the exact "
