@@ -19,6 +19,7 @@ from pmdc.report import (
     _failed_episodes,
     collect,
     improvement_probability,
+    same_seed_wins,
     write_report,
 )
 from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
@@ -89,7 +90,7 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
     assert "ratio PMDC (SBSP) / SAC" in report
     assert "**32 of 32 runs finished** (seeds 0, 1 complete)" in report
     assert tuple(blocks(report, "REPORT.md")) == BLOCKS  # what --update can copy
-    assert "| PMDC (SBSP) > A-SAC | " in report and "(p = " in report
+    assert "| PMDC (SBSP) > A-SAC | " in report and "(p = " in report and "; same seed " in report
     failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
     assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
     seeds_table = report.split("<!-- pmdc:table-ii-seeds -->")[1].split("<!-- /pmdc:")[0]
@@ -102,6 +103,12 @@ def test_the_probability_of_improvement_and_its_exact_p_value() -> None:
     assert improvement_probability([0.0, 1.0, 2.0], [3.0, 4.0, 5.0]) == pytest.approx((0.0, 0.1))
     probability, p_value = improvement_probability([1.0, 3.0], [2.0, 2.0])
     assert probability == 0.5 and p_value == pytest.approx(1.0)
+
+
+def test_same_seed_wins_count_the_seeds_both_methods_have() -> None:
+    assert same_seed_wins({0: -1.0, 1: -2.0, 2: -3.0}, {0: -2.0, 1: -1.0}) == (1, 2)
+    assert same_seed_wins({0: -1.0}, {1: -2.0}) == (0, 0)
+    assert same_seed_wins({0: -1.0}, {0: -1.0}) == (0, 1)  # a tie is no win
 
 
 def test_a_failed_episode_is_one_far_over_its_runs_median(tmp_path: Path) -> None:

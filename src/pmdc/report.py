@@ -243,22 +243,32 @@ COMPARISONS = (
 )
 
 
+def same_seed_wins(x: dict[int, float], y: dict[int, float]) -> tuple[int, int]:
+    """In how many of the seeds both have, X scored higher than Y, and how many that is.
+
+    Every run of a seed is evaluated on the same held-out episodes, so this is a paired count.
+    """
+    common = set(x) & set(y)
+    return sum(x[seed] > y[seed] for seed in common), len(common)
+
+
 def table_comparisons(grid: Grid, cells: _Cells) -> list[str]:
-    """P(X > Y) and its p-value for each pair of :data:`COMPARISONS`, per delay."""
+    """P(X > Y), its p-value and the same-seed wins for each pair of :data:`COMPARISONS`."""
     labels = _labels(grid.delays)
     present = set(_row_methods(grid))
     rows = []
     for better, worse in (pair for pair in COMPARISONS if set(pair) <= present):
         row = [f"{LABELS[better]} > {LABELS[worse]}"]
         for delay in grid.delays:
-            x = [run.summary["eval_reward_mean"] for run in cells.get(better, delay)]
-            y = [run.summary["eval_reward_mean"] for run in cells.get(worse, delay)]
+            x = {run.seed: run.summary["eval_reward_mean"] for run in cells.get(better, delay)}
+            y = {run.seed: run.summary["eval_reward_mean"] for run in cells.get(worse, delay)}
             if not x or not y:
                 row.append("–")
                 continue
-            probability, p_value = improvement_probability(x, y)
+            probability, p_value = improvement_probability(list(x.values()), list(y.values()))
             seeds = "" if len(x) == len(y) == cells.seeds else f", {len(x)} vs {len(y)} seeds"
-            row.append(f"{probability:.2f} (p = {p_value:.2g}{seeds})")
+            paired = "same seed {} of {}".format(*same_seed_wins(x, y))
+            row.append(f"{probability:.2f} (p = {p_value:.2g}{seeds}; {paired})")
         rows.append(row)
     return _table(["comparison", *labels], rows)
 
@@ -776,7 +786,9 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "Probability of improvement: the chance that a run of the first method ends with a "
         "higher reward than a run of the second (ties count half; 0.5 is even), and the exact "
         "two-sided Mann-Whitney p-value. With few seeds p cannot be small: at best 0.33 for 2 "
-        "seeds against 2, 0.1 for 3 against 3, 0.008 for 5 against 5:",
+        "seeds against 2, 0.1 for 3 against 3, 0.008 for 5 against 5. Last, in how many of the "
+        "seeds both have the first scored higher: every run of a seed is evaluated on the same "
+        "held-out episodes, so this count is paired:",
         "",
         *mark("comparisons", table_comparisons(grid, cells)),
         "",
