@@ -243,6 +243,11 @@ COMPARISONS = (
 )
 
 
+def rewards_by_seed(runs: Sequence[Run]) -> dict[int, float]:
+    """Each finished run's mean evaluation reward, by seed: what Table II and comparisons use."""
+    return {run.seed: run.summary["eval_reward_mean"] for run in runs}
+
+
 def same_seed_wins(x: dict[int, float], y: dict[int, float]) -> tuple[int, int]:
     """In how many of the seeds both have, X scored higher than Y, and how many that is.
 
@@ -260,8 +265,8 @@ def table_comparisons(grid: Grid, cells: _Cells) -> list[str]:
     for better, worse in (pair for pair in COMPARISONS if set(pair) <= present):
         row = [f"{LABELS[better]} > {LABELS[worse]}"]
         for delay in grid.delays:
-            x = {run.seed: run.summary["eval_reward_mean"] for run in cells.get(better, delay)}
-            y = {run.seed: run.summary["eval_reward_mean"] for run in cells.get(worse, delay)}
+            x = rewards_by_seed(cells.get(better, delay))
+            y = rewards_by_seed(cells.get(worse, delay))
             if not x or not y:
                 row.append("–")
                 continue
@@ -379,7 +384,7 @@ def table_ii(grid: Grid, cells: _Cells) -> tuple[list[str], list[str]]:
                 iqm_row.append("no run finished" if expected else "–")
                 continue
             mean, std = pooled_reward(runs)
-            iqm, low, high = iqm_interval([run.summary["eval_reward_mean"] for run in runs])
+            iqm, low, high = iqm_interval(list(rewards_by_seed(runs).values()))
             paper_row.append(f"{mean:.4f} ± {std:.4f}{cells.count(method, delay)}")
             iqm_row.append(f"{iqm:.4f} [{low:.4f}, {high:.4f}]{cells.count(method, delay)}")
         paper_rows.append(paper_row)
@@ -417,12 +422,10 @@ def table_seeds(grid: Grid, cells: _Cells) -> list[str]:
     for method in _row_methods(grid):
         row = [LABELS[method]]
         for delay in columns:
-            rewards = {
-                run.seed: f"{run.summary['eval_reward_mean']:.4f}"
-                for run in cells.get(method, delay)
-            }
+            rewards = rewards_by_seed(cells.get(method, delay))
+            formatted = {seed: f"{reward:.4f}" for seed, reward in rewards.items()}
             expected = (method, delay) in cells.finished
-            row.append(_per_seed(cells, rewards) if expected else "–")
+            row.append(_per_seed(cells, formatted) if expected else "–")
         rows.append(row)
     return _table(["method", *_labels(columns)], rows)
 
