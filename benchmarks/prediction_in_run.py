@@ -7,8 +7,10 @@ observations, on the same ensemble, alongside. Every prediction of ``s_{t + alph
 with the true state the environment later reaches (predictions for times past the episode's
 end are left out), beside holding the newest observation (what SAC acts on). Episodes use seeds
 from 10,000, away from training's. Prints the gains the policy chose, the median and 99th
-percentile error of the predicted remote gripper in millimetres for each predictor, and last
-the ratio of each one's median error to holding's.
+percentile error of the predicted remote gripper in millimetres for each predictor, the
+tracking error ``||x_R - x_L||`` each one's predicted state implies (the reward PMDC credits,
+Eq. 5) against the true one, with the error of its predicted local position, and last the ratio
+of each one's median remote error to holding's.
 
     python benchmarks/prediction_in_run.py runs/paper/pmdc/paper-170-210/seed-0 [--episodes 60]
 """
@@ -73,7 +75,11 @@ def main() -> None:
     names = {driving: driving.upper(), "shadow": shadow_kind.__name__, "hold": "holding"}
 
     bounds = channel.unwrapped.gain_bounds
+    reward_of = channel.unwrapped.reward_from_observation  # Eq. 5: -||x_R - x_L||
     errors: dict[str, list[float]] = {name: [] for name in names}
+    credited: dict[str, list[float]] = {name: [] for name in names}
+    local_errors: dict[str, list[float]] = {name: [] for name in names}
+    true_tracking: list[float] = []
     gains = []
     for episode in range(args.episodes):
         obs, _ = env.reset(seed=10_000 + episode)
@@ -95,23 +101,32 @@ def main() -> None:
             )
             predictions["hold"].append(truth.states[latest])
             done = terminated or truncated
+        reached = len(truth.states) - alpha
+        true_tracking += [-reward_of(truth.states[n + alpha]) for n in range(reached)]
         for name, made in predictions.items():
-            errors[name] += [
-                float(np.linalg.norm(prediction[0:3] - truth.states[n + alpha][0:3]))
-                for n, prediction in enumerate(made)
-                if n + alpha < len(truth.states)
-            ]
+            for predicted, state in zip(made[:reached], truth.states[alpha:], strict=True):
+                errors[name].append(float(np.linalg.norm(predicted[0:3] - state[0:3])))
+                local_errors[name].append(float(np.linalg.norm(predicted[6:9] - state[6:9])))
+                credited[name].append(-reward_of(predicted))
     print(f"{args.run}: {config['method']} under {config['delay']}, alpha = {alpha}, "
           f"{args.episodes} episodes; remote gripper error {alpha} steps ahead:")  # fmt: skip
     kp, kd = np.array(gains).T
     print(
         f"  gains chosen: Kp {kp.mean():.1f} ± {kp.std():.1f}, Kd {kd.mean():.2f} ± {kd.std():.2f}"
     )
+    true_median = np.median(true_tracking) * 1000
     medians = {}
     for name, label in names.items():
         median, p99 = np.percentile(np.array(errors[name]) * 1000, [50, 99])
         medians[label] = median
         print(f"  {label:8s} median {median:6.1f} mm, 99th percentile {p99:7.1f} mm")
+    for name, label in names.items():
+        implied = np.median(credited[name]) * 1000
+        print(
+            f"  {label:8s} implied tracking error median {implied:5.1f} mm against the true "
+            f"{true_median:5.1f} mm ({implied / true_median:.2f}x); its local position off by "
+            f"{np.median(local_errors[name]) * 1000:.1f} mm"
+        )
     print(
         "median error / holding's: "
         + ", ".join(f"{label} {medians[label] / medians['holding']:.2f}" for label in medians)
