@@ -18,6 +18,10 @@ def test_the_evaluation_measures_at_the_environment_and_round_trips(tmp_path: Pa
     evaluation.save(tmp_path / "evaluation.npz")
     loaded = Evaluation.load(tmp_path / "evaluation.npz")
     np.testing.assert_array_equal(loaded.rewards, evaluation.rewards)
+    assert evaluation.gains is not None and evaluation.gains.shape == (2, 50, 2)
+    np.testing.assert_array_equal(loaded.gains, evaluation.gains)  # type: ignore[arg-type]
+    bounds = env.unwrapped.gain_bounds
+    np.testing.assert_allclose(evaluation.gains[0, -1], bounds.gains_from_action(np.zeros(2)))
     assert loaded.best_episode() == int(np.argmax(evaluation.rewards.mean(axis=1)))
     assert not list(tmp_path.glob("*.tmp"))
 

@@ -1,6 +1,7 @@
 import dataclasses
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -13,6 +14,7 @@ import pytest
 
 from pmdc.blocks import blocks
 from pmdc.cli import main
+from pmdc.evaluation import Evaluation
 from pmdc.report import (
     BLOCKS,
     Run,
@@ -22,6 +24,7 @@ from pmdc.report import (
     same_seed_wins,
     write_report,
 )
+from pmdc.rundir import EVALUATION
 from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
@@ -96,6 +99,21 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
     seeds_table = report.split("<!-- pmdc:table-ii-seeds -->")[1].split("<!-- /pmdc:")[0]
     assert seeds_table.count(", -0.0") == 16  # 16 finished cells, each with 2 seeds
     assert "| SAC | -0.0" in seeds_table and seeds_table.rstrip().endswith("| – |")
+    gains = report.split("## Gains in the evaluation")[1].split("## ")[0]
+    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC", "fixed-gain PD, grid-tuned"):
+        assert re.search(rf"\| {re.escape(label)} \| Kp \d+\.\d ± \d+\.\d, Kd \d\.\d\d ± ", gains)
+
+
+def test_the_report_leaves_out_gains_that_older_runs_did_not_record(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    old = tmp_path / "old"
+    shutil.copytree(finished_sweep, old)
+    for path in old.rglob(EVALUATION):
+        evaluation = Evaluation.load(path)
+        dataclasses.replace(evaluation, gains=None).save(path)
+    report = write_report(old).read_text()
+    assert "Gains in the evaluation" not in report and "| PMDC-ABSP | -0.0" in report
 
 
 def test_the_probability_of_improvement_and_its_exact_p_value() -> None:

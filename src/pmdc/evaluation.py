@@ -3,7 +3,8 @@
 Every run, learned or fixed-gain, is evaluated on the same held-out episodes for a given seed
 (:func:`evaluation_seed`), and the figures are measured at the environment, whatever the
 agent's view rewards: the per-step reward ``-tracking_error`` of eq. 5, and the true positions
-of both end effectors. ``evaluation.npz`` in a run directory holds those positions.
+of both end effectors, and the gains applied at the remote arm. ``evaluation.npz`` in a run
+directory holds them.
 """
 
 from __future__ import annotations
@@ -39,11 +40,14 @@ class Evaluation:
         rewards: ``-tracking_error`` (m) at every environment step.
         local_positions: the operator's end effector (m), ``(episodes, steps, 3)``.
         remote_positions: the remote end effector (m), ``(episodes, steps, 3)``.
+        gains: the ``(Kp, Kd)`` the remote PD applied, ``(episodes, steps, 2)``; ``None`` in
+            files written before the gains were recorded.
     """
 
     rewards: np.ndarray
     local_positions: np.ndarray
     remote_positions: np.ndarray
+    gains: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
         """The figures ``summary.json`` stores: Table II's mean ± std of the per-step reward."""
@@ -55,13 +59,15 @@ class Evaluation:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write ``path`` (``.npz``) through a temporary file, so it is whole or absent."""
+        arrays: dict[str, np.ndarray] = {
+            "rewards": self.rewards,
+            "local_positions": self.local_positions,
+            "remote_positions": self.remote_positions,
+        }
+        if self.gains is not None:
+            arrays["gains"] = self.gains
         with atomic_path(path) as temporary, temporary.open("wb") as file:
-            np.savez_compressed(
-                file,
-                rewards=self.rewards,
-                local_positions=self.local_positions,
-                remote_positions=self.remote_positions,
-            )
+            np.savez_compressed(file, allow_pickle=False, **arrays)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Evaluation:
@@ -71,6 +77,7 @@ class Evaluation:
                 rewards=arrays["rewards"],
                 local_positions=arrays["local_positions"],
                 remote_positions=arrays["remote_positions"],
+                gains=arrays["gains"] if "gains" in arrays.files else None,
             )
 
     def best_episode(self) -> int:
@@ -92,7 +99,7 @@ def evaluate(
     learning = getattr(env, "learn", None)
     if learning is not None:
         env.learn = False
-    rewards, local, remote = [], [], []
+    rewards, local, remote, gains = [], [], [], []
     try:
         for episode in range(episodes):
             observation, _ = env.reset(seed=evaluation_seed(seed, episode))
@@ -106,6 +113,7 @@ def evaluate(
             rewards.append([-step["tracking_error"] for step in steps])
             local.append([step["local_position"] for step in steps])
             remote.append([step["remote_position"] for step in steps])
+            gains.append([(step["kp"], step["kd"]) for step in steps])
     finally:
         if learning is not None:
             env.learn = learning
@@ -113,4 +121,5 @@ def evaluate(
         rewards=np.asarray(rewards, dtype=np.float64),
         local_positions=np.asarray(local, dtype=np.float64),
         remote_positions=np.asarray(remote, dtype=np.float64),
+        gains=np.asarray(gains, dtype=np.float64),
     )

@@ -445,6 +445,39 @@ def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
     return _table(["method", *labels], rows)
 
 
+def _evaluation_gains(run: Run) -> np.ndarray | None:
+    """The ``(Kp, Kd)`` of every evaluation step, ``(steps, 2)``; None where none were recorded."""
+    path = run.directory / EVALUATION
+    gains = Evaluation.load(path).gains if path.is_file() else None
+    return None if gains is None else gains.reshape(-1, 2)
+
+
+def table_gains(grid: Grid, cells: _Cells) -> list[str]:
+    """Per cell, the mean Kp and Kd ± their spread over the evaluation steps of its runs.
+
+    Empty when no run recorded its gains (evaluations written before they were recorded).
+    """
+    columns = _columns(grid)
+    rows, recorded = [], False
+    for method in _row_methods(grid):
+        row = [LABELS[method]]
+        for delay in columns:
+            found = [
+                g for run in cells.get(method, delay) if (g := _evaluation_gains(run)) is not None
+            ]
+            if not found:
+                row.append("–")
+                continue
+            recorded = True
+            kp, kd = np.concatenate(found).T
+            seeds = f" ({len(found)}/{cells.seeds} seeds)" if len(found) < cells.seeds else ""
+            row.append(
+                f"Kp {kp.mean():.1f} ± {kp.std():.1f}, Kd {kd.mean():.2f} ± {kd.std():.2f}{seeds}"
+            )
+        rows.append(row)
+    return _table(["method", *_labels(columns)], rows) if recorded else []
+
+
 def _curve(run: Run, edges: np.ndarray) -> np.ndarray:
     """``-mean_tracking_error`` averaged within each step bin (NaN where a bin is empty)."""
     steps = np.array([float(row["env_steps"]) for row in run.metrics])
@@ -643,6 +676,24 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
     return drawn
 
 
+def _gains_section(grid: Grid, cells: _Cells) -> list[str]:
+    """The report's section on the gains the policies applied, where the runs recorded them."""
+    table = table_gains(grid, cells)
+    if not table:
+        return []
+    return [
+        "## Gains in the evaluation",
+        "",
+        "The gains the remote PD applied over the evaluation episodes, mean ± spread over every "
+        "step of the cell's runs: what each policy chose, delayed, and over each episode's first "
+        "α steps the channel's initial action (the centre of the gain bounds), before the first "
+        "chosen gains arrive:",
+        "",
+        *table,
+        "",
+    ]
+
+
 def _cost_against_paper(grid: Grid, cells: _Cells) -> str:
     """One seed of the paper's twelve Table I cells here, against the paper's GPU hours."""
     paper_hours = sum(sum(row.values()) for row in PAPER_TABLE_I.values()) / 3600
@@ -795,6 +846,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "",
         *mark("comparisons", table_comparisons(grid, cells)),
         "",
+        *_gains_section(grid, cells),
         "## Failed training episodes",
         "",
         f"Training episodes whose tracking error is over {FAILED_EPISODE:g}× their run's median, "
