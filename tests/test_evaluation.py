@@ -10,7 +10,8 @@ POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 def test_the_evaluation_measures_at_the_environment_and_round_trips(tmp_path: Path) -> None:
     env = pmdc.make_env(POINT_MASS, delay="paper-250-290", method="pmdc", seed=0)
-    evaluation = evaluate(env, lambda obs: np.zeros(2), episodes=2, seed=3)
+    action = np.array([0.5, -0.5])
+    evaluation = evaluate(env, lambda obs: action, episodes=2, seed=3)
     assert env.learn  # the model was frozen during the evaluation only
     assert evaluation.rewards.shape == (2, 50)  # environment steps, not the channel's extra ones
     distance = np.linalg.norm(evaluation.remote_positions - evaluation.local_positions, axis=2)
@@ -21,7 +22,9 @@ def test_the_evaluation_measures_at_the_environment_and_round_trips(tmp_path: Pa
     assert evaluation.gains is not None and evaluation.gains.shape == (2, 50, 2)
     np.testing.assert_array_equal(loaded.gains, evaluation.gains)  # type: ignore[arg-type]
     bounds = env.unwrapped.gain_bounds
-    np.testing.assert_allclose(evaluation.gains[0, -1], bounds.gains_from_action(np.zeros(2)))
+    initial, chosen = bounds.gains_from_action(np.zeros(2)), bounds.gains_from_action(action)
+    np.testing.assert_allclose(evaluation.gains[:, :24], np.broadcast_to(initial, (2, 24, 2)))
+    np.testing.assert_allclose(evaluation.gains[:, 24:], np.broadcast_to(chosen, (2, 26, 2)))
     assert loaded.best_episode() == int(np.argmax(evaluation.rewards.mean(axis=1)))
     assert not list(tmp_path.glob("*.tmp"))
 

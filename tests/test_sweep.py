@@ -100,8 +100,12 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
     assert seeds_table.count(", -0.0") == 16  # 16 finished cells, each with 2 seeds
     assert "| SAC | -0.0" in seeds_table and seeds_table.rstrip().endswith("| – |")
     gains = report.split("## Gains in the evaluation")[1].split("## ")[0]
-    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC", "fixed-gain PD, grid-tuned"):
+    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC"):
         assert re.search(rf"\| {re.escape(label)} \| Kp \d+\.\d ± \d+\.\d, Kd \d\.\d\d ± ", gains)
+    # past the delay's first alpha steps only the PD's own, constant gains apply
+    assert re.search(
+        r"\| fixed-gain PD, grid-tuned \| Kp (30|60)\.0 ± 0\.0, Kd 0\.00 ± 0\.00 \|", gains
+    )
 
 
 def test_the_report_leaves_out_gains_that_older_runs_did_not_record(

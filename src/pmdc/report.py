@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from pmdc.blocks import mark
+from pmdc.delays import get_preset
 from pmdc.evaluation import Evaluation
 from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_path, atomic_write_text
 from pmdc.sweep import ERROR_FILE, Grid, load_sweep
@@ -446,10 +447,16 @@ def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
 
 
 def _evaluation_gains(run: Run) -> np.ndarray | None:
-    """The ``(Kp, Kd)`` of every evaluation step, ``(steps, 2)``; None where none were recorded."""
+    """The ``(Kp, Kd)`` the run's policy applied in its evaluation, ``(steps, 2)``; or None.
+
+    Each episode's first alpha steps are left out: the channel's initial action applies there.
+    None where the run recorded no gains.
+    """
     path = run.directory / EVALUATION
     gains = Evaluation.load(path).gains if path.is_file() else None
-    return None if gains is None else gains.reshape(-1, 2)
+    if gains is None:
+        return None
+    return gains[:, get_preset(run.delay).action_delay :].reshape(-1, 2)
 
 
 def table_gains(grid: Grid, cells: _Cells) -> list[str]:
@@ -684,10 +691,9 @@ def _gains_section(grid: Grid, cells: _Cells) -> list[str]:
     return [
         "## Gains in the evaluation",
         "",
-        "The gains the remote PD applied over the evaluation episodes, mean ± spread over every "
-        "step of the cell's runs: what each policy chose, delayed, and over each episode's first "
-        "α steps the channel's initial action (the centre of the gain bounds), before the first "
-        "chosen gains arrive:",
+        "The gains each policy applied at the remote PD over the evaluation episodes, mean ± "
+        "spread over the steps of the cell's runs, leaving out each episode's first α steps "
+        "(the constant action delay), when the channel's initial action applies:",
         "",
         *table,
         "",
