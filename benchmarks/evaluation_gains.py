@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pmdc.delays import get_preset
 from pmdc.evaluation import Evaluation, evaluate
 from pmdc.make import make_env
 from pmdc.report import LABELS, collect
@@ -36,7 +35,7 @@ METHODS = ("pmdc", "pmdc-absp", "asac", "sac")
 
 
 def reevaluate(run: Path, checkpoints: Path) -> tuple[bool, np.ndarray]:
-    """Whether the re-run evaluation reproduces the stored rewards, and its gains after α."""
+    """Whether the re-run evaluation reproduces the stored rewards, and its policy's gains."""
     torch.set_num_threads(1)
     config = json.loads((run / CONFIG).read_text())
     checkpoint = torch.load(checkpoints / CHECKPOINT, weights_only=False)
@@ -58,9 +57,9 @@ def reevaluate(run: Path, checkpoints: Path) -> tuple[bool, np.ndarray]:
     finally:
         env.close()
     stored = Evaluation.load(run / EVALUATION)
-    alpha = int(get_preset(config["delay"]).action_delay)  # the constant part: alpha
-    assert evaluation.gains is not None
-    return bool(np.array_equal(evaluation.rewards, stored.rewards)), evaluation.gains[:, alpha:]
+    gains = evaluation.policy_gains(config["delay"])
+    assert gains is not None
+    return bool(np.array_equal(evaluation.rewards, stored.rewards)), gains
 
 
 def main() -> None:
@@ -99,7 +98,7 @@ def main() -> None:
                     if (run.method, run.delay) == (method, delay)]  # fmt: skip
             if not cell:
                 continue
-            kp, kd = np.concatenate([g.reshape(-1, 2) for g in cell]).T
+            kp, kd = np.concatenate(cell).T
             print(
                 f"{LABELS[method]:13s} {delay:14s} {len(cell):5d}  "
                 f"{kp.mean():4.1f} ± {kp.std():4.1f}  {kd.mean():4.2f} ± {kd.std():4.2f}"

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from pmdc.delays import get_preset
 from pmdc.rundir import atomic_path
 
 #: Evaluation episodes draw their seeds from ``seed + EVALUATION_SEED_OFFSET``, away from training.
@@ -79,6 +80,16 @@ class Evaluation:
                 remote_positions=arrays["remote_positions"],
                 gains=arrays["gains"] if "gains" in arrays.files else None,
             )
+
+    def policy_gains(self, delay: str) -> np.ndarray | None:
+        """The ``(Kp, Kd)`` the policy chose, ``(steps, 2)`` over all episodes; None unrecorded.
+
+        Each episode's first alpha steps (the preset ``delay``'s constant action delay) are left
+        out: the channel's initial action applies there, before the first chosen gains arrive.
+        """
+        if self.gains is None:
+            return None
+        return self.gains[:, get_preset(delay).action_delay :].reshape(-1, 2)
 
     def best_episode(self) -> int:
         """The episode with the highest mean reward: the one Fig. 3 (g–i) shows."""

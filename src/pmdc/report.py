@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 
 from pmdc.blocks import mark
-from pmdc.delays import get_preset
 from pmdc.evaluation import Evaluation
 from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_path, atomic_write_text
 from pmdc.sweep import ERROR_FILE, Grid, load_sweep
@@ -447,16 +446,9 @@ def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
 
 
 def _evaluation_gains(run: Run) -> np.ndarray | None:
-    """The ``(Kp, Kd)`` the run's policy applied in its evaluation, ``(steps, 2)``; or None.
-
-    Each episode's first alpha steps are left out: the channel's initial action applies there.
-    None where the run recorded no gains.
-    """
+    """The gains the run's policy chose in its evaluation (``Evaluation.policy_gains``)."""
     path = run.directory / EVALUATION
-    gains = Evaluation.load(path).gains if path.is_file() else None
-    if gains is None:
-        return None
-    return gains[:, get_preset(run.delay).action_delay :].reshape(-1, 2)
+    return Evaluation.load(path).policy_gains(run.delay) if path.is_file() else None
 
 
 def table_gains(grid: Grid, cells: _Cells) -> list[str]:
