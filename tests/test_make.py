@@ -21,12 +21,15 @@ def test_presets_are_the_papers_in_steps() -> None:
     )
 
 
-@pytest.mark.parametrize(("method", "size"), [("sac", 12), ("asac", 12 + 2 * 29)])
+@pytest.mark.parametrize(
+    ("method", "size"), [("sac", 12), ("asac", 12 + 2 * 29 + 1), ("asac-no-age", 12 + 2 * 29)]
+)
 def test_make_env_builds_the_view_of_each_method(method: str, size: int) -> None:
     env = pmdc.make_env(POINT_MASS, delay="paper-250-290", method=method, seed=0)
     assert env.observation_space.shape == (size,)
-    channel = env if isinstance(env, RandomDelay) else env.env
-    assert isinstance(channel, RandomDelay)
+    while not isinstance(env, RandomDelay):
+        env = env.env
+    channel = env
     assert repr(channel.action_delay) == "ConstantDelay(24)"
 
 
@@ -66,7 +69,7 @@ def make_thunk(seed: int):  # type: ignore[no-untyped-def]
 def test_the_channel_runs_in_vector_environments(vector_class: type) -> None:
     envs = vector_class([make_thunk(seed) for seed in range(2)])
     obs, _ = envs.reset(seed=0)
-    assert obs.shape == (2, 12 + 2 * 13)
+    assert obs.shape == (2, 12 + 2 * 13 + 1)
     ends = 0
     for _ in range(60):  # past the end of the first episodes (50 + up to 5 steps)
         obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample())

@@ -80,8 +80,8 @@ def finished_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) -> None:
     _, seeds, runs = collect(finished_sweep)
-    # 2 seeds x (3 PD rows + 4 methods x 3 delays + the delay-free SAC)
-    assert seeds == 2 and len(runs) == 2 * (3 + 12 + 1)
+    # 2 seeds x (3 PD rows + 5 methods x 3 delays + the delay-free SAC)
+    assert seeds == 2 and len(runs) == 2 * (3 + 15 + 1)
     assert all(run.status == "finished" for run in runs)
     report = write_report(finished_sweep).read_text()
     assert "Not in the tables" not in report and "no run finished" not in report
@@ -91,16 +91,16 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
     for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC", "fixed-gain PD, grid-tuned"):
         assert f"| {label} | -0.0" in report
     assert "ratio PMDC (SBSP) / SAC" in report
-    assert "**32 of 32 runs finished** (seeds 0, 1 complete)" in report
+    assert "**38 of 38 runs finished** (seeds 0, 1 complete)" in report
     assert tuple(blocks(report, "REPORT.md")) == BLOCKS  # what --update can copy
     assert "| PMDC (SBSP) > A-SAC | " in report and "(p = " in report and "; same seed " in report
     failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
     assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
     seeds_table = report.split("<!-- pmdc:table-ii-seeds -->")[1].split("<!-- /pmdc:")[0]
-    assert seeds_table.count(", -0.0") == 16  # 16 finished cells, each with 2 seeds
+    assert seeds_table.count(", -0.0") == 19  # 19 finished cells, each with 2 seeds
     assert "| SAC | -0.0" in seeds_table and seeds_table.rstrip().endswith("| – |")
     gains = report.split("## Gains in the evaluation")[1].split("## ")[0]
-    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC"):
+    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "A-SAC, no ages", "SAC"):
         assert re.search(rf"\| {re.escape(label)} \| Kp \d+\.\d ± \d+\.\d, Kd \d\.\d\d ± ", gains)
     # past the delay's first alpha steps only the PD's own, constant gains apply
     assert re.search(
@@ -153,7 +153,7 @@ def test_report_update_copies_the_tables_into_a_readme(
     assert main(["report", str(finished_sweep), "--update", str(readme)]) == 0
     text = readme.read_text()
     report = (finished_sweep / "REPORT.md").read_text()
-    assert text.startswith("# Results\n\n<!-- pmdc:summary -->\n**32 of 32 runs finished**")
+    assert text.startswith("# Results\n\n<!-- pmdc:summary -->\n**38 of 38 runs finished**")
     assert "stale" not in text and "\nprose\n" in text and text.endswith("-->\nend\n")
     table = report.split("<!-- pmdc:table-ii -->")[1].split("<!-- /pmdc:table-ii -->")[0]
     assert "| PMDC (SBSP) | -0.0" in table and table in text
@@ -199,7 +199,7 @@ def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -
     (partial / "asac/paper-90-130/seed-0").mkdir(parents=True)
     (partial / "asac/paper-90-130/seed-0/config.json").write_text("{}")
     report = write_report(partial).read_text()
-    assert "**2 of 32 runs finished** (no seed complete)" in report
+    assert "**2 of 38 runs finished** (no seed complete)" in report
     assert "- `asac/paper-90-130/seed-0`: unfinished (0 steps so far)" in report
     assert "- `pmdc-absp/paper-250-290/seed-1`: missing" in report
     assert "(1/2 seeds)" in report and "no run finished" in report
@@ -224,7 +224,7 @@ def test_errors_come_before_any_work(finished_sweep: Path, tmp_path: Path) -> No
 
 def test_more_seeds_extend_a_sweep(finished_sweep: Path, tmp_path: Path) -> None:
     jobs = prepare(tiny(), tmp_path / "more", seeds=3)
-    assert len(jobs) == 3 * 16
+    assert len(jobs) == 3 * 19
     assert json.loads((tmp_path / "more" / "sweep.json").read_text())["seeds"] == 3
 
 

@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+import pmdc
 from pmdc.cli import main
 from pmdc.train import RunConfig, train
 
@@ -27,7 +28,7 @@ def rows(path: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(file)]
 
 
-@pytest.mark.parametrize("method", ["sac", "asac", "pmdc", "pmdc-absp"])
+@pytest.mark.parametrize("method", pmdc.METHODS)
 def test_each_method_trains_and_writes_its_run_directory(tmp_path: Path, method: str) -> None:
     summary = train(quick(method=method), tmp_path / method, progress=False)
     run = tmp_path / method

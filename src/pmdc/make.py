@@ -6,11 +6,18 @@ from typing import Any
 
 import gymnasium as gym
 
-from pmdc.delays import DelayPreset, RandomDelay, augmented_view, get_preset
+from pmdc.delays import (
+    DelayPreset,
+    RandomDelay,
+    augmented_view,
+    augmented_view_without_ages,
+    get_preset,
+)
 
-#: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight,
-#: ``pmdc`` and ``pmdc-absp`` see the predicted state and the actions of the stochastic range.
-METHODS = ("sac", "asac", "pmdc", "pmdc-absp")
+#: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight
+#: and the delays (``asac-no-age``: the actions only), ``pmdc`` and ``pmdc-absp`` see the predicted
+#: state and the actions of the stochastic range.
+METHODS = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp")
 
 
 def make_env(
@@ -28,8 +35,9 @@ def make_env(
         env_id: a registered environment, for instance ``"pmdc/LocalRemotePush-v0"``.
         delay: a preset name (``none``, ``paper-90-130``, ``paper-170-210``, ``paper-250-290``)
             or a :class:`~pmdc.delays.DelayPreset`.
-        method: ``"sac"`` (the unseen view), ``"asac"`` (the augmented view), ``"pmdc"`` (SBSP
-            prediction) or ``"pmdc-absp"`` (ABSP prediction).
+        method: ``"sac"`` (the unseen view), ``"asac"`` (the augmented view with the delays),
+            ``"asac-no-age"`` (the augmented view without them), ``"pmdc"`` (SBSP prediction) or
+            ``"pmdc-absp"`` (ABSP prediction).
         seed: seeds the first ``reset()`` (environment and channel), the action space and the
             dynamics ensemble of the PMDC methods.
         pmdc_kwargs: passed to :class:`~pmdc.wrappers.PredictiveDelayCorrection` (PMDC methods).
@@ -42,8 +50,8 @@ def make_env(
         >>> import pmdc
         >>> env = pmdc.make_env("pmdc/LocalRemotePointMass-v0", delay="paper-90-130",
         ...                     method="asac", seed=0)
-        >>> env.observation_space.shape  # 12 + 2 x (8 + 5) actions
-        (38,)
+        >>> env.observation_space.shape  # 12 + 2 x (8 + 5) actions + the observation's age
+        (39,)
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
@@ -63,6 +71,8 @@ def make_env(
         env = channel
     elif method == "asac":
         env = augmented_view(channel)
+    elif method == "asac-no-age":
+        env = augmented_view_without_ages(channel)
     else:
         # Imported here so that `import pmdc` (and the point-mass twin) does not load PyTorch.
         from pmdc.wrappers import PredictiveDelayCorrection

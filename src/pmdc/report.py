@@ -53,6 +53,7 @@ LABELS = {
     "pmdc": "PMDC (SBSP)",
     "pmdc-absp": "PMDC-ABSP",
     "asac": "A-SAC",
+    "asac-no-age": "A-SAC, no ages",
     "sac": "SAC",
     "pd": "fixed-gain PD, grid-tuned",
 }
@@ -240,6 +241,9 @@ COMPARISONS = (
     ("pmdc-absp", "pmdc"),
     ("pmdc-absp", "asac"),
     ("pmdc-absp", "pd"),
+    ("asac", "asac-no-age"),
+    ("pmdc", "asac-no-age"),
+    ("pmdc-absp", "asac-no-age"),
 )
 
 
@@ -308,7 +312,7 @@ def table_i(grid: Grid, cells: _Cells) -> list[str]:
         *(f"{label}: ours" for label in labels),
         *(f"{label}: paper" for label in labels),
     ]
-    methods = [m for m in ("pmdc-absp", "pmdc", "asac", "sac") if m in grid.methods]
+    methods = [m for m in ("pmdc-absp", "pmdc", "asac", "asac-no-age", "sac") if m in grid.methods]
     wall: dict[tuple[str, str], float] = {}
     rows = []
     for method in methods:
@@ -321,7 +325,9 @@ def table_i(grid: Grid, cells: _Cells) -> list[str]:
             else:
                 ours.append("no run finished")
             paper.append(
-                f"{PAPER_TABLE_I[method][delay]} s" if delay in PAPER_TABLE_I[method] else "–"
+                f"{PAPER_TABLE_I[method][delay]} s"
+                if delay in PAPER_TABLE_I.get(method, {})
+                else "–"
             )
         rows.append([LABELS[method], *ours, *paper])
     for top, bottom in (("pmdc", "sac"), ("pmdc-absp", "pmdc")):
@@ -359,7 +365,7 @@ def table_i(grid: Grid, cells: _Cells) -> list[str]:
 
 
 def _row_methods(grid: Grid) -> list[str]:
-    order = ("pmdc", "pmdc-absp", "asac", "sac")
+    order = ("pmdc", "pmdc-absp", "asac", "asac-no-age", "sac")
     return [method for method in order if method in grid.methods] + (
         ["pd"] if grid.pd_kp_grid else []
     )
@@ -521,7 +527,7 @@ def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
     """Fig. 3 (a–c) SBSP vs ABSP and (d–f) PMDC vs A-SAC vs SAC, per delay; False if empty."""
     import matplotlib.pyplot as plt
 
-    panels = [("pmdc", "pmdc-absp"), ("pmdc", "asac", "sac")]
+    panels = [("pmdc", "pmdc-absp"), ("pmdc", "asac", "asac-no-age", "sac")]
     edges = _step_bins(grid.steps)
     centres = (edges[:-1] + edges[1:]) / 2
     figure, axes = plt.subplots(

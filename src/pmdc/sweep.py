@@ -7,8 +7,9 @@ at any moment loses at most each run's work since its last checkpoint. Every job
 process with one intra-op thread.
 
 The ``paper`` grid is the paper's experiment (Tables I and II, Fig. 3): SAC, A-SAC, PMDC and
-PMDC-ABSP under the three delay presets for 80k steps, plus two reference rows the paper lacks,
-the grid-tuned fixed-gain PD under each preset and SAC without delay.
+PMDC-ABSP under the three delay presets for 80k steps, plus A-SAC without the delays in its
+state (the paper's form) and two reference rows the paper lacks, the grid-tuned fixed-gain PD
+under each preset and SAC without delay.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ class Grid:
 
     name: str
     env_id: str = "pmdc/LocalRemotePush-v0"
-    methods: tuple[str, ...] = ("sac", "asac", "pmdc", "pmdc-absp")
+    methods: tuple[str, ...] = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp")
     delays: tuple[str, ...] = PAPER_DELAYS
     steps: int = 80_000
     preset: str = "paper"

@@ -74,7 +74,7 @@ class RunConfig:
     """What one run trains.
 
     Attributes:
-        method: ``sac``, ``asac``, ``pmdc`` or ``pmdc-absp``.
+        method: one of :data:`pmdc.make.METHODS`.
         delay: a delay preset (``pmdc delays`` lists them).
         steps: agent steps to train for (at least; the last episode is finished).
         seed: the one seed every random stream of the run derives from.

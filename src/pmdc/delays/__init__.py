@@ -11,7 +11,13 @@ from pmdc.delays.distributions import (
     UniformDelay,
 )
 from pmdc.delays.presets import PRESETS, DelayPreset, get_preset
-from pmdc.delays.views import ActionHistoryObservation, augmented_view, stochastic_view
+from pmdc.delays.views import (
+    ActionHistoryObservation,
+    DelayAgeObservation,
+    augmented_view,
+    augmented_view_without_ages,
+    stochastic_view,
+)
 
 __all__ = [
     "PRESETS",
@@ -19,6 +25,7 @@ __all__ = [
     "WIFI_PROBABILITIES",
     "ActionHistoryObservation",
     "ConstantDelay",
+    "DelayAgeObservation",
     "DelayDistribution",
     "DelayPreset",
     "EmpiricalDelay",
@@ -26,6 +33,7 @@ __all__ = [
     "TraceDelay",
     "UniformDelay",
     "augmented_view",
+    "augmented_view_without_ages",
     "get_preset",
     "stochastic_view",
 ]

@@ -27,6 +27,8 @@ Time is counted in agent steps. Agent step ``t`` sends action ``a_t`` and runs e
   counts as produced at reset);
 * ``action_age``: steps since the action applied at the environment this step was sent (the
   initial action counts as sent just before the episode), -1 when no environment step ran;
+* ``observed_action_age``: the same age for the action that produced the received observation
+  (0 for the reset observation); it travels in the observation packet, so the agent may use it;
 * ``applied_action``: that action;
 * ``environment_steps``: environment steps run so far this episode;
 * ``arrivals``: every observation that arrived this step, overtaken ones included, as
@@ -50,6 +52,7 @@ from pmdc.delays.distributions import DelayDistribution, as_distribution
 @dataclass(frozen=True)
 class _ObservationPacket:
     produced: int  # environment step that produced it, -1 for the reset observation
+    action_age: int  # age of the action applied in that step, 0 for the reset observation
     observation: Any
     cumulative_reward: float
     terminated: bool
@@ -191,9 +194,14 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self._applied = (-1, self.initial_action)
         self._observations_in_flight = []
         self._received = _ObservationPacket(
-            -1, _fresh(observation), 0.0, False, False, _fresh(info)
+            -1, 0, _fresh(observation), 0.0, False, False, _fresh(info)
         )
-        return observation, {**info, "observation_age": 0, "environment_steps": 0}
+        return observation, {
+            **info,
+            "observation_age": 0,
+            "observed_action_age": 0,
+            "environment_steps": 0,
+        }
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Send ``action``, run one environment step if its episode lasts, deliver what arrives."""
@@ -215,7 +223,13 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             self._environment_done = terminated or truncated
             # Copied now: an environment may reuse its arrays, which would leak through the delay.
             packet = _ObservationPacket(
-                t, _fresh(observation), self._cumulative_reward, terminated, truncated, _fresh(info)
+                t,
+                t - sent,
+                _fresh(observation),
+                self._cumulative_reward,
+                terminated,
+                truncated,
+                _fresh(info),
             )
             if self._environment_done or self._rng.random() >= self.observation_loss:
                 arrival = t + self.observation_delay.sample(self._rng)
@@ -234,6 +248,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             **_fresh(received.info),
             **extra,
             "observation_age": t - received.produced,
+            "observed_action_age": received.action_age,
             "environment_steps": self._environment_steps,
             "arrivals": arrivals,
         }

@@ -1,9 +1,14 @@
 """What the agent sees of the channel: the unseen, augmented (A-SAC) and stochastic (PMDC) views.
 
 * unseen view (plain SAC): :class:`~pmdc.delays.RandomDelay` itself, the latest observation only;
-* augmented view (A-SAC): that observation plus the last ``max_total_delay`` actions sent, which
-  include every action still in flight over the whole round trip (Bouteiller et al.'s augmented
-  state, in a fixed-size vector);
+* augmented view (A-SAC): that observation, the last ``max_total_delay`` actions sent, which
+  include every action still in flight over the whole round trip, and the delays: the
+  observation's age, and the age of the action that produced it where the action delay is random
+  or lossy. That is Bouteiller et al.'s random-delay MDP state, in a fixed-size vector: without
+  the ages, under a random observation delay the agent cannot tell which buffered actions the
+  observation already reflects (the state is not Markov);
+* augmented view without the ages (``asac-no-age``): the actions only, as this project ran A-SAC
+  before;
 * stochastic view (PMDC): the observation plus the last ``stochastic_range`` actions only, the
   actions over the random part of the delay (the paper: "if the delay is 8-12 time steps, the
   state would include the 4 previous actions"); the predictor of PMDC covers the constant part.
@@ -84,8 +89,97 @@ class ActionHistoryObservation(
         return np.concatenate([observation, *self._history]).astype(self.observation_space.dtype)
 
 
-def augmented_view(channel: RandomDelay) -> ActionHistoryObservation:
-    """A-SAC's view: the observation and the last ``max_total_delay`` actions."""
+class DelayAgeObservation(
+    gym.ObservationWrapper[np.ndarray, Any, np.ndarray], gym.utils.RecordConstructorArgs
+):
+    """Appends the channel's delays, as ``info`` reports them, to a flat Box observation.
+
+    Each age is divided by its direction's largest delay (so it lies in ``[0, 1]`` unless packets
+    are lost and an older observation is held), which keeps the network's inputs on the scale of
+    the actions.
+
+    Args:
+        env: a :class:`~pmdc.delays.RandomDelay`, possibly behind other views.
+        observation_age: append ``info["observation_age"] / observation_delay.max_steps``.
+        action_age: append ``info["observed_action_age"] / action_delay.max_steps``, the age of
+            the action that produced the observation (it travels in the observation packet).
+
+    Example:
+        >>> import gymnasium as gym, pmdc
+        >>> from pmdc.delays import RandomDelay
+        >>> channel = RandomDelay(gym.make("pmdc/LocalRemotePointMass-v0"), 8, (1, 5))
+        >>> env = DelayAgeObservation(channel)
+        >>> env.observation_space.shape
+        (13,)
+    """
+
+    def __init__(
+        self, env: gym.Env[Any, Any], observation_age: bool = True, action_age: bool = False
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, observation_age=observation_age, action_age=action_age
+        )
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+            raise TypeError(f"observation space must be a flat Box, got {space}")
+        channel = _channel_of(env)
+        self._ages = [
+            (key, max(delay.max_steps, 1))
+            for key, delay, wanted in (
+                ("observation_age", channel.observation_delay, observation_age),
+                ("observed_action_age", channel.action_delay, action_age),
+            )
+            if wanted
+        ]
+        count = len(self._ages)
+        self.observation_space = gym.spaces.Box(
+            low=np.concatenate([space.low, np.zeros(count)]),
+            high=np.concatenate([space.high, np.full(count, np.inf)]),
+            dtype=space.dtype,
+        )
+        self._info: dict[str, Any] = {}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the environment; the ages are those of the reset observation."""
+        observation, self._info = self.env.reset(seed=seed, options=options)
+        return self.observation(observation), self._info
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the environment and append the ages of the observation received."""
+        observation, reward, terminated, truncated, self._info = self.env.step(action)
+        return self.observation(observation), reward, terminated, truncated, self._info
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        """``observation`` followed by the scaled ages of the last step's ``info``."""
+        ages = [self._info[key] / scale for key, scale in self._ages]
+        return np.concatenate([observation, ages]).astype(self.observation_space.dtype)
+
+
+def _channel_of(env: gym.Env[Any, Any]) -> RandomDelay:
+    """The delay channel at or under ``env``."""
+    while not isinstance(env, RandomDelay):
+        if not isinstance(env, gym.Wrapper):
+            raise TypeError("DelayAgeObservation needs a RandomDelay channel under it")
+        env = env.env
+    return env
+
+
+def augmented_view(channel: RandomDelay) -> DelayAgeObservation:
+    """A-SAC's view: the observation, the last ``max_total_delay`` actions and the delays.
+
+    The observation's age is always there; the action's age only where the action delay is random
+    or its packets may be lost (a constant, lossless action delay makes it a constant).
+    """
+    actions = augmented_view_without_ages(channel)
+    random_action_delay = channel.action_delay.min_steps != channel.action_delay.max_steps
+    return DelayAgeObservation(actions, action_age=random_action_delay or channel.action_loss > 0)
+
+
+def augmented_view_without_ages(channel: RandomDelay) -> ActionHistoryObservation:
+    """A-SAC's view as this project first ran it: the observation and the actions, no ages."""
     return ActionHistoryObservation(channel, channel.max_total_delay, channel.initial_action)
 
 
