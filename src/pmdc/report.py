@@ -9,7 +9,9 @@ Figures of merit, measured at the environment whatever a method's view rewards:
 
 * Table II: the per-step reward ``-||x_R - x_L||`` (m) over the held-out evaluation episodes,
   mean ± std pooled over the seeds' episodes (the paper's form), and the interquartile mean of
-  the seeds' means with a 95% stratified-bootstrap confidence interval (rliable).
+  the seeds' means with a 95% stratified-bootstrap confidence interval (rliable); both again over
+  the policy's own steps only (:data:`STATISTICS`), and the paper's own statistic, the reward of
+  the final training episode, beside its published Table II.
 * Table I: training wall time, scaled to 80k steps, and model evaluations per episode.
 * Fig. 3 (a–f): ``-mean_tracking_error`` per training episode against training steps, the
   mean over seeds with a 95% confidence band (Student's t over seeds).
@@ -24,12 +26,14 @@ import platform
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pmdc.blocks import mark
+from pmdc.delays import get_preset
 from pmdc.evaluation import Evaluation
 from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_path, atomic_write_text
 from pmdc.sweep import ERROR_FILE, Grid, load_sweep
@@ -42,6 +46,10 @@ BLOCKS = (
     "table-ii-iqm",
     "table-ii-seeds",
     "comparisons",
+    "table-ii-policy",
+    "table-ii-iqm-policy",
+    "comparisons-policy",
+    "table-ii-final-episode",
     "failed-episodes",
     "table-i",
 )
@@ -107,6 +115,22 @@ class Run:
     status: str  # finished, unfinished, failed or missing
     summary: dict[str, Any] = field(default_factory=dict)
     metrics: list[dict[str, str]] = field(default_factory=list)
+
+    @cached_property
+    def policy_rewards(self) -> np.ndarray:
+        """The evaluation's per-step rewards after each episode's first alpha steps, flattened.
+
+        Over the first alpha steps (the preset's constant action delay) the channel's initial
+        action applies for every method alike, bit for bit: only the steps after them score
+        what the policy chose.
+        """
+        rewards = Evaluation.load(self.directory / EVALUATION).rewards
+        return rewards[:, get_preset(self.delay).action_delay :].ravel()
+
+    @property
+    def final_episode_reward(self) -> float:
+        """The last training episode's reward per step at the environment: the paper's figure."""
+        return -float(self.metrics[-1]["mean_tracking_error"])
 
     @property
     def steps_done(self) -> int:
@@ -182,12 +206,25 @@ class _Cells:
         return "" if done == self.seeds else f" ({done}/{self.seeds} seeds)"
 
 
-def pooled_reward(runs: Sequence[Run]) -> tuple[float, float]:
+#: What a run is scored by: every evaluation step (the paper's form), the policy's own evaluation
+#: steps (after the first alpha, see ``Run.policy_rewards``), or the final training episode (the
+#: paper's own statistic).
+STATISTICS = ("evaluation", "policy", "final-episode")
+
+
+def pooled_reward(runs: Sequence[Run], statistic: str = "evaluation") -> tuple[float, float]:
     """Mean and std of the per-step reward pooled over the runs' evaluation steps.
 
     Every run evaluates the same number of steps, so the pooled variance is the mean of the
-    runs' variances plus the variance of their means.
+    runs' variances plus the variance of their means. For ``final-episode``, one figure per run:
+    their mean and std over the runs, as the paper's Table II gives them.
     """
+    if statistic == "final-episode":
+        finals = np.array([run.final_episode_reward for run in runs])
+        return float(finals.mean()), float(finals.std())
+    if statistic == "policy":
+        steps = np.concatenate([run.policy_rewards for run in runs])
+        return float(steps.mean()), float(steps.std())
     means = np.array([run.summary["eval_reward_mean"] for run in runs])
     stds = np.array([run.summary["eval_reward_std"] for run in runs])
     return float(means.mean()), float(np.sqrt(np.mean(stds**2) + means.var()))
@@ -247,8 +284,12 @@ COMPARISONS = (
 )
 
 
-def rewards_by_seed(runs: Sequence[Run]) -> dict[int, float]:
-    """Each finished run's mean evaluation reward, by seed: what Table II and comparisons use."""
+def rewards_by_seed(runs: Sequence[Run], statistic: str = "evaluation") -> dict[int, float]:
+    """Each finished run's mean reward by ``statistic``, by seed: for the IQM and comparisons."""
+    if statistic == "policy":
+        return {run.seed: float(run.policy_rewards.mean()) for run in runs}
+    if statistic == "final-episode":
+        return {run.seed: run.final_episode_reward for run in runs}
     return {run.seed: run.summary["eval_reward_mean"] for run in runs}
 
 
@@ -261,7 +302,7 @@ def same_seed_wins(x: dict[int, float], y: dict[int, float]) -> tuple[int, int]:
     return sum(x[seed] > y[seed] for seed in common), len(common)
 
 
-def table_comparisons(grid: Grid, cells: _Cells) -> list[str]:
+def table_comparisons(grid: Grid, cells: _Cells, statistic: str = "evaluation") -> list[str]:
     """P(X > Y), its p-value and the same-seed wins for each pair of :data:`COMPARISONS`."""
     labels = _labels(grid.delays)
     present = set(_row_methods(grid))
@@ -269,8 +310,8 @@ def table_comparisons(grid: Grid, cells: _Cells) -> list[str]:
     for better, worse in (pair for pair in COMPARISONS if set(pair) <= present):
         row = [f"{LABELS[better]} > {LABELS[worse]}"]
         for delay in grid.delays:
-            x = rewards_by_seed(cells.get(better, delay))
-            y = rewards_by_seed(cells.get(worse, delay))
+            x = rewards_by_seed(cells.get(better, delay), statistic)
+            y = rewards_by_seed(cells.get(worse, delay), statistic)
             if not x or not y:
                 row.append("–")
                 continue
@@ -375,12 +416,17 @@ def _columns(grid: Grid) -> list[str]:
     return list(grid.delays) + (["none"] if grid.delay_free_reference else [])
 
 
-def table_ii(grid: Grid, cells: _Cells) -> tuple[list[str], list[str]]:
+def table_ii(
+    grid: Grid, cells: _Cells, statistic: str = "evaluation"
+) -> tuple[list[str], list[str]]:
     """Final performance: mean ± std as the paper reports it, and the IQM with its 95% CI."""
     columns = _columns(grid)
     labels = _labels(columns)
     paper_rows, iqm_rows = [], []
-    for method in _row_methods(grid):
+    methods = _row_methods(grid)
+    if statistic == "final-episode":  # a training episode: the PD row has none
+        methods = [method for method in methods if method != "pd"]
+    for method in methods:
         paper_row, iqm_row = [LABELS[method]], [LABELS[method]]
         for delay in columns:
             runs = cells.get(method, delay)
@@ -389,20 +435,29 @@ def table_ii(grid: Grid, cells: _Cells) -> tuple[list[str], list[str]]:
                 paper_row.append("no run finished" if expected else "–")
                 iqm_row.append("no run finished" if expected else "–")
                 continue
-            mean, std = pooled_reward(runs)
-            iqm, low, high = iqm_interval(list(rewards_by_seed(runs).values()))
+            mean, std = pooled_reward(runs, statistic)
+            iqm, low, high = iqm_interval(list(rewards_by_seed(runs, statistic).values()))
             paper_row.append(f"{mean:.4f} ± {std:.4f}{cells.count(method, delay)}")
             iqm_row.append(f"{iqm:.4f} [{low:.4f}, {high:.4f}]{cells.count(method, delay)}")
         paper_rows.append(paper_row)
         iqm_rows.append(iqm_row)
+    return _table(["method", *labels], paper_rows), _table(["method", *labels], iqm_rows)
+
+
+def table_ii_final_episode(grid: Grid, cells: _Cells) -> list[str]:
+    """The paper's own statistic, the final training episode's reward, beside its Table II."""
+    ours, _ = table_ii(grid, cells, "final-episode")
     published = [
         [LABELS[method]] + [PAPER_TABLE_II[method].get(delay, "–") for delay in grid.delays]
         for method in ("pmdc", "asac", "sac")
     ]
-    lines = _table(["method", *labels], paper_rows)
-    lines += ["", "The paper's Table II, as published:", ""]
-    lines += _table(["method", *[DELAY_LABELS.get(d, d) for d in grid.delays]], published)
-    return lines, _table(["method", *labels], iqm_rows)
+    return [
+        *ours,
+        "",
+        "The paper's Table II, as published (the same statistic, over its 3 runs per cell):",
+        "",
+        *_table(["method", *[DELAY_LABELS.get(d, d) for d in grid.delays]], published),
+    ]
 
 
 def _failed_episodes(run: Run) -> tuple[int, float]:
@@ -637,8 +692,11 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
 
     The clock starts at the first episode with a spread (the ensemble predicts no change, with
     no spread, until it has trained), and runs for a quarter of the run's steps. SBSP (solid)
-    and ABSP (dashed) share the ensemble's design but not its inputs: ABSP predicts from the
-    newest observation, SBSP also from its own earlier predictions.
+    and ABSP (dashed) share the ensemble's design but not its inputs. Each step records the
+    variance of the call that makes the agent's state, and in both that call's input is itself a
+    prediction: ABSP's is the last of a rollout of alpha or more calls from the newest
+    observation, SBSP's one step beyond its buffer, whose states are older predictions shifted by
+    each observation's error (Algorithm 1, lines 13-16).
     """
     import matplotlib.pyplot as plt
 
@@ -816,6 +874,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
     }
     drawn = {name: make(grid, cells, directory / name) for name, make in figures.items()}
     paper, iqm = table_ii(grid, cells)
+    policy_paper, policy_iqm = table_ii(grid, cells, "policy")
     lines += [
         "## Training curves (Fig. 3 a–f)",
         "",
@@ -850,6 +909,32 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "",
         *mark("comparisons", table_comparisons(grid, cells)),
         "",
+        "## Table II over the policy's own steps",
+        "",
+        "The same figures over each evaluation episode's steps after its first α (the constant "
+        "action delay, in steps). Over the first α steps the channel's initial action applies, "
+        "bit for bit the same for every method, so only the later steps score what a policy "
+        "chose. Mean ± std pooled over seeds and steps:",
+        "",
+        *mark("table-ii-policy", policy_paper),
+        "",
+        "Interquartile mean over seeds, with its 95% bootstrap interval:",
+        "",
+        *mark("table-ii-iqm-policy", policy_iqm),
+        "",
+        "The comparisons on these steps:",
+        "",
+        *mark("comparisons-policy", table_comparisons(grid, cells, "policy")),
+        "",
+        "## Table II as the paper measured it",
+        "",
+        "The paper's Table II is the reward of each run's final training episode (its agent "
+        "exploring, on a training seed), not a held-out evaluation. The same statistic here, "
+        "measured at the environment (−mean tracking error of the run's last training episode), "
+        "mean ± std over seeds, beside the published one:",
+        "",
+        *mark("table-ii-final-episode", table_ii_final_episode(grid, cells)),
+        "",
         *_gains_section(grid, cells),
         "## Failed training episodes",
         "",
@@ -864,7 +949,9 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "",
         "Training wall time per run, scaled to 80k steps (ours: the median over seeds on this "
         "machine's CPU, one core per run; the paper: the mean of 3 runs on an RTX 3080), and "
-        "the ratios between methods, which do not depend on the hardware:",
+        "the ratios between methods. These are medians over runs that shared the cores "
+        "differently; `benchmarks/method_overhead.py` measures the methods side by side in "
+        "one process, which is the ratio to quote:",
         "",
         *mark("table-i", table_i(grid, cells)),
         "",
@@ -878,8 +965,11 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "## Ensemble variance (Fig. 2)",
         "",
         "The members' variance per prediction, geometric mean over seeds: SBSP (PMDC, solid) "
-        "and ABSP (dashed). Both train the same ensemble on the same kind of transitions; ABSP "
-        "predicts from the newest observation, SBSP also from its own earlier predictions.",
+        "and ABSP (dashed). Both train the same ensemble on the same kind of transitions. Each "
+        "step records the variance of the call that makes the agent's state, whose input is "
+        "itself predicted in both: for ABSP the last of α or more calls rolled from the newest "
+        "observation through the actions in flight, for SBSP one step beyond its buffer, whose "
+        "states are earlier predictions shifted by each observation's error.",
         "",
         "![ensemble variance](fig2_variance.png)" if drawn["fig2_variance.png"] else "None yet.",
         "",

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pmdc.delays import ConstantDelay, RandomDelay
+from pmdc.delays import ConstantDelay, RandomDelay, TraceDelay
 from tests.delays.counter_env import CounterEnv
 
 LENGTH = 30
@@ -202,3 +202,20 @@ class InPlaceCounter(CounterEnv):
 def test_an_environment_reusing_its_arrays_does_not_leak_through_the_delay() -> None:
     steps = run(RandomDelay(InPlaceCounter(LENGTH), 0, 3), seed=0)
     assert [obs for obs, *_ in steps][:6] == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]
+
+
+def test_one_trace_for_both_directions_keeps_a_position_per_direction() -> None:
+    trace = TraceDelay([40.0, 80.0, 120.0, 160.0], control_period_ms=40)
+    shared = RandomDelay(CounterEnv(), trace, trace, seed=3)
+    assert shared.observation_delay is not shared.action_delay
+    apart = RandomDelay(
+        CounterEnv(),
+        TraceDelay([40.0, 80.0, 120.0, 160.0], control_period_ms=40),
+        TraceDelay([40.0, 80.0, 120.0, 160.0], control_period_ms=40),
+        seed=3,
+    )
+    runs = []
+    for channel in (shared, apart):
+        channel.reset(seed=3)
+        runs.append([channel.step(np.array([float(t)]))[4]["observation_age"] for t in range(20)])
+    assert runs[0] == runs[1]  # each direction reads its own trace, as with two objects

@@ -40,6 +40,7 @@ Time is counted in agent steps. Agent step ``t`` sends action ``a_t`` and runs e
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any, SupportsFloat
 
@@ -143,6 +144,9 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self.observation_delay: DelayDistribution = as_distribution(
             "observation_delay", observation_delay, control_period_ms
         )
+        if self.observation_delay is self.action_delay:
+            # One object for both directions would share its state (a trace's position, say).
+            self.observation_delay = copy.deepcopy(self.action_delay)
         self.action_loss = _check_loss("action_loss", action_loss)
         self.observation_loss = _check_loss("observation_loss", observation_loss)
         if initial_action is None:
