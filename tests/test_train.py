@@ -44,14 +44,15 @@ def test_each_method_trains_and_writes_its_run_directory(tmp_path: Path, method:
         assert all(int(row["model_evaluations"]) > 0 for row in metrics)
 
 
-def test_resuming_gives_the_same_metrics_as_training_straight(tmp_path: Path) -> None:
+@pytest.mark.parametrize("method", ["pmdc", "pmdc-absp"])
+def test_resuming_gives_the_same_metrics_as_training_straight(tmp_path: Path, method: str) -> None:
     # 1,200 steps: past SAC's learning_starts (500) and the ensemble's (1,000 transitions).
     straight = tmp_path / "straight"
-    train(quick(method="pmdc", steps=1200, checkpoint_every=600), straight, progress=False)
+    train(quick(method=method, steps=1200, checkpoint_every=600), straight, progress=False)
     resumed = tmp_path / "resumed"
-    train(quick(method="pmdc", steps=600, checkpoint_every=600), resumed, progress=False)
+    train(quick(method=method, steps=600, checkpoint_every=600), resumed, progress=False)
     train(
-        quick(method="pmdc", steps=1200, checkpoint_every=600), resumed, resume=True, progress=False
+        quick(method=method, steps=1200, checkpoint_every=600), resumed, resume=True, progress=False
     )
     assert rows(resumed) == rows(straight)
     first = json.loads((straight / "summary.json").read_text())
