@@ -29,11 +29,26 @@ def test_tune_pd_prints_the_best_gains_on_held_out_seeds(
         (["eval", "--env", POINT_MASS, "--kp", "99", "--kd", "0"], "kp must be in [0, 60]"),
         (
             ["eval", "--env", POINT_MASS, "--kp", "9", "--kd", "0", "--control-period-ms", "3"],
-            "control_period_ms must be a positive multiple",
+            "control_period_ms must be a multiple of the 2 ms physics step in",
         ),
         (["tune-pd", "--env", POINT_MASS, "--eval-episodes", "0"], "--eval-episodes must be >= 1"),
-        (["eval", "--kp", "9", "--kd", "0", "--seed", "-1"], "seed must be an integer >= 0"),
-        (["delays", "--control-period-ms", "3"], "control_period_ms must be a positive multiple"),
+        (["eval", "--kp", "9", "--kd", "0", "--seed", "-1"], "seed must be an integer in [0, "),
+        (
+            ["eval", "--kp", "9", "--kd", "0", "--seed", str(2**64)],
+            "seed must be an integer in [0, 4294967295], got 18446744073709551616",
+        ),
+        (
+            ["tune-pd", "--env", POINT_MASS, "--seed", str(2**64)],
+            "seed must be an integer in [0, 4294967295]",
+        ),
+        (
+            ["eval", "--kp", "9", "--kd", "0", "--control-period-ms", "2e8"],
+            "in [2, 1000] ms, got 200000000.0",
+        ),
+        (
+            ["delays", "--control-period-ms", "3"],
+            "control_period_ms must be a multiple of the 2 ms physics step in",
+        ),
     ],
 )
 def test_bad_input_exits_with_a_one_line_error(
@@ -86,6 +101,23 @@ def test_reproduce_and_report_refuse_bad_input_in_one_line(
     assert "steps must be an integer >= 1, got 0" in capsys.readouterr().err
     assert main([*argv, "--address", "ray://head:10001"]) == 2
     assert "address is for the ray backend only" in capsys.readouterr().err
+    assert main([*argv, "--seeds", "1000000000"]) == 2
+    assert "seeds must be an integer in [1, 1000], got 1000000000" in capsys.readouterr().err
     assert not (tmp_path / "sweep").exists()
+    assert main(["reproduce", "--grid", "quick", "--out", ""]) == 2
+    assert "out must name a directory, got ''" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["reproduce", "--grid", "huge", "--out", str(tmp_path)])
+
+
+def test_train_refuses_out_of_range_numbers_before_writing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["train", "--env", POINT_MASS, "--preset", "quick", "--steps", "50"]
+    assert main([*argv, "--seed", str(2**64), "--out", str(tmp_path / "run")]) == 2
+    assert "seed must be an integer in [0, 4294967295]" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+    before = set(Path.cwd().iterdir())
+    assert main([*argv, "--out", ""]) == 2
+    assert "out must name a directory, got ''" in capsys.readouterr().err
+    assert set(Path.cwd().iterdir()) == before

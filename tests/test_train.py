@@ -83,7 +83,7 @@ def test_a_directory_with_another_run_is_refused(tmp_path: Path) -> None:
         ({"method": "ppo"}, "method must be one of"),
         ({"delay": "paper-1-2"}, "delay must be one of"),
         ({"steps": 0}, "steps must be an integer >= 1, got 0"),
-        ({"seed": -1}, "seed must be an integer >= 0, got -1"),
+        ({"seed": -1}, r"seed must be an integer in \[0, 4294967295\], got -1"),
         ({"preset": "huge"}, "preset must be one of"),
     ],
 )

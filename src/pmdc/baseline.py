@@ -26,7 +26,7 @@ from pmdc.envs.base import LocalRemoteEnv
 from pmdc.evaluation import evaluate
 from pmdc.make import make_env
 from pmdc.rundir import CONFIG, EVALUATION, SUMMARY, atomic_write_json
-from pmdc.validation import check_integer
+from pmdc.validation import check_integer, check_seed
 
 #: The default tuning grid: Kp 5, 10, ..., 60 and Kd 0, 1.25, ..., 5 (inside the default bounds).
 KP_GRID = tuple(float(kp) for kp in np.linspace(5, 60, 12))
@@ -130,7 +130,7 @@ def tune_fixed_gains(
             the environment's bounds, ``episodes < 1`` or ``seed < 0``, before any episode runs.
     """
     check_integer("episodes", episodes, minimum=1)
-    check_integer("seed", seed, minimum=0)
+    check_seed("seed", seed)
     if len(kp_grid) == 0 or len(kd_grid) == 0:
         raise ValueError(
             f"kp_grid and kd_grid must be non-empty, got {list(kp_grid)} and {list(kd_grid)}"
@@ -180,7 +180,7 @@ class FixedGainRunConfig:
             raise ValueError(f"delay must be one of {list(PRESETS)}, got {self.delay!r}")
         if self.env_id not in pmdc.ENV_IDS:
             raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
-        check_integer("seed", self.seed, minimum=0)
+        check_seed("seed", self.seed)
         for name in ("tuning_episodes", "eval_episodes"):
             check_integer(name, getattr(self, name), minimum=1)
 

@@ -49,6 +49,13 @@ def atomic_write_json(path: str | os.PathLike[str], data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
+def checked_directory(name: str, path: str | os.PathLike[str]) -> Path:
+    """``path`` as a ``Path``; an empty one (which would mean the current directory) refused."""
+    if not str(os.fspath(path)).strip():
+        raise ValueError(f"{name} must name a directory, got {str(os.fspath(path))!r}")
+    return Path(path)
+
+
 def is_finished(run: str | os.PathLike[str]) -> bool:
     """Whether ``run`` holds a finished run (its ``summary.json``)."""
     return (Path(run) / SUMMARY).is_file()

@@ -33,7 +33,7 @@ import pmdc
 from pmdc.baseline import KD_GRID, KP_GRID, FixedGainRunConfig, run_fixed_gains
 from pmdc.delays import PRESETS
 from pmdc.make import METHODS
-from pmdc.rundir import atomic_write_json, is_finished, read_json
+from pmdc.rundir import atomic_write_json, checked_directory, is_finished, read_json
 from pmdc.sac import SAC_PRESETS
 from pmdc.train import RunConfig
 from pmdc.validation import check_integer
@@ -42,6 +42,8 @@ SWEEP_FILE = "sweep.json"
 ERROR_FILE = "error.txt"
 BACKENDS = ("local", "ray")
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
+#: The most seeds a sweep may ask for (the paper ran 3, its grid here 5).
+MAX_SEEDS = 1_000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -92,12 +94,15 @@ class Grid:
             raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
         if self.preset not in SAC_PRESETS:
             raise ValueError(f"preset must be one of {list(SAC_PRESETS)}, got {self.preset!r}")
-        for name in ("steps", "checkpoint_every", "eval_episodes", "seeds", "pd_tuning_episodes"):
+        for name in ("steps", "checkpoint_every", "eval_episodes", "pd_tuning_episodes"):
             check_integer(name, getattr(self, name), minimum=1)
+        check_integer("seeds", self.seeds, minimum=1, maximum=MAX_SEEDS)
 
     def jobs(self, seeds: int | None = None) -> list[Job]:
         """Every run of the grid, seed by seed, so that an interrupted sweep has whole seeds."""
-        seeds = self.seeds if seeds is None else check_integer("seeds", seeds, minimum=1)
+        if seeds is not None:
+            check_integer("seeds", seeds, minimum=1, maximum=MAX_SEEDS)
+        seeds = self.seeds if seeds is None else seeds
         jobs = []
         for seed in range(seeds):
             if self.pd_kp_grid:
@@ -290,6 +295,7 @@ def run_sweep(
             import ray  # noqa: F401
         except ImportError:
             raise ValueError("backend 'ray' needs Ray: pip install 'pmdc[ray]'") from None
+    checked_directory("out", out)
     jobs = prepare(grid, out, seeds)
     with _sweep_lock(Path(out)):
         return _run_jobs(jobs, str(Path(out).resolve()), backend, workers, address, on_outcome)

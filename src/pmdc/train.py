@@ -50,10 +50,11 @@ from pmdc.rundir import (
     atomic_path,
     atomic_write_json,
     atomic_write_text,
+    checked_directory,
     read_json,
 )
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
-from pmdc.validation import check_integer
+from pmdc.validation import check_integer, check_seed
 
 #: Settings a resumed run may change: they do not alter what is learnt.
 RESUMABLE_CHANGES = ("steps", "checkpoint_every", "eval_episodes")
@@ -112,7 +113,7 @@ class RunConfig:
                 )
         for name in ("steps", "checkpoint_every", "eval_episodes"):
             check_integer(name, getattr(self, name), minimum=1)
-        check_integer("seed", self.seed, minimum=0)
+        check_seed("seed", self.seed)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
 
@@ -193,7 +194,7 @@ def train(
             of an incompatible configuration, or ``parallel_env`` in a daemonic process,
             before any work starts.
     """
-    out = Path(out)
+    out = checked_directory("out", out)
     if config.parallel_env:
         check_can_start()
     checkpoint = _prepare(config, out, resume)

@@ -6,9 +6,24 @@ from typing import Any
 
 import numpy as np
 
+#: The largest seed: every stream derived from it (episode and evaluation seeds, torch's
+#: generators, which take at most 2^63 - 1) stays in range.
+MAX_SEED = 2**32 - 1
 
-def check_integer(name: str, value: Any, *, minimum: int) -> int:
-    """Return ``value`` as an ``int``, or raise a ``ValueError`` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+def check_integer(name: str, value: Any, *, minimum: int, maximum: int | None = None) -> int:
+    """Return ``value`` as an ``int``, or raise a ``ValueError`` naming ``name`` and the bounds."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, np.integer))
+        or value < minimum
+        or (maximum is not None and value > maximum)
+    ):
+        allowed = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+        raise ValueError(f"{name} must be an integer {allowed}, got {value!r}")
     return int(value)
+
+
+def check_seed(name: str, value: Any) -> int:
+    """``value`` as a seed in ``[0, MAX_SEED]``, or a ``ValueError`` naming ``name``."""
+    return check_integer(name, value, minimum=0, maximum=MAX_SEED)

@@ -219,3 +219,10 @@ def test_one_trace_for_both_directions_keeps_a_position_per_direction() -> None:
         channel.reset(seed=3)
         runs.append([channel.step(np.array([float(t)]))[4]["observation_age"] for t in range(20)])
     assert runs[0] == runs[1]  # each direction reads its own trace, as with two objects
+
+
+def test_a_control_period_other_than_the_systems_is_refused() -> None:
+    # "20ms" around a 40 ms system would silently become one 40 ms step.
+    with pytest.raises(ValueError, match="control_period_ms must be the environment's own, 40 ms"):
+        RandomDelay(CounterEnv(), "20ms", 1, control_period_ms=20)
+    assert RandomDelay(CounterEnv(), "80ms", 1, control_period_ms=40).action_delay.max_steps == 2

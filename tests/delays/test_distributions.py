@@ -42,7 +42,7 @@ def test_the_wifi_distribution_at_a_dividing_control_period() -> None:
         ([1, 2], [1.2, -0.2], "probabilities must be >= 0"),
         ([], [], "must be non-empty and of equal length"),
         ([1], [0.5, 0.5], "must be non-empty and of equal length"),
-        ([-1, 2], [0.5, 0.5], "steps must be a whole number of steps >= 0"),
+        ([-1, 2], [0.5, 0.5], r"steps must be a whole number of steps in \[0, 10000\]"),
     ],
 )
 def test_bad_empirical_distributions_are_rejected(
@@ -55,7 +55,7 @@ def test_bad_empirical_distributions_are_rejected(
 def test_uniform_and_constant_reject_bad_ranges() -> None:
     with pytest.raises(ValueError, match="low must be <= high"):
         UniformDelay(4, 2)
-    with pytest.raises(ValueError, match="steps must be a whole number of steps >= 0"):
+    with pytest.raises(ValueError, match=r"steps must be a whole number of steps in \[0, 10000\]"):
         ConstantDelay(-3)
 
 
@@ -76,7 +76,10 @@ def test_a_trace_replays_its_latencies_rounded_up_to_control_steps(tmp_path: Pat
     ("content", "error", "message"),
     [
         ("40\nfast\n", ValueError, "line 2: 'fast' is not a number"),
-        ("40\n-5\n", ValueError, "latencies_ms must be finite and >= 0 ms"),
+        ("40\n-5\n", ValueError, r"latencies_ms must be in \[0, 400000\] ms \(10000 steps"),
+        ("1e300\n", ValueError, r"latencies_ms must be in \[0, 400000\] ms"),
+        ("nan\n", ValueError, r"latencies_ms must be in \[0, 400000\] ms"),
+        ("ms,40,80\n", ValueError, "line 1: 'ms' is not a number"),  # not half a header
         ("", ValueError, "latencies_ms must hold at least one value"),
     ],
 )
@@ -86,6 +89,13 @@ def test_bad_trace_files_are_rejected(
     path = tmp_path / "trace.csv"
     path.write_text(content)
     with pytest.raises(error, match=message):
+        TraceDelay.from_csv(path, control_period_ms=40)
+
+
+def test_a_trace_that_is_not_text_is_reported(tmp_path: Path) -> None:
+    path = tmp_path / "trace.csv"
+    path.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ValueError, match="is not a text"):
         TraceDelay.from_csv(path, control_period_ms=40)
 
 

@@ -152,8 +152,14 @@ def test_bad_actions_are_rejected(env: LocalRemoteEnv, action: np.ndarray, messa
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"control_period_ms": 5}, "control_period_ms must be a positive multiple of the 2 ms"),
-        ({"control_period_ms": 0}, "control_period_ms must be a positive multiple of the 2 ms"),
+        (
+            {"control_period_ms": 5},
+            "control_period_ms must be a multiple of the 2 ms physics step in \\[2, 1000\\]",
+        ),
+        (
+            {"control_period_ms": 0},
+            "control_period_ms must be a multiple of the 2 ms physics step in \\[2, 1000\\]",
+        ),
         ({"operator_link_delay": -1}, "operator_link_delay must be an integer >= 0, got -1"),
         ({"operator_link_delay": 1.5}, "operator_link_delay must be an integer >= 0"),
         ({"episode_steps": 0}, "episode_steps must be an integer >= 1"),

@@ -97,3 +97,18 @@ def test_the_push_operator_gain_follows_the_control_period(period: float, gain: 
     env = gym.make("pmdc/LocalRemotePush-v0", control_period_ms=period).unwrapped
     assert env.operator.gain == pytest.approx(gain)
     env.close()
+
+
+def test_an_operator_csv_follows_the_trace_files_rule(tmp_path: Path) -> None:
+    # One rule for every CSV of numbers: a first line of text alone is a header.
+    path = tmp_path / "operator.csv"
+    path.write_text("dx,dy,dz,grip\n0.1,0.2,0.3,0\n0.4,0.5,0.6,1\n")
+    np.testing.assert_array_equal(
+        TrajectoryOperator.from_file(path).actions, [[0.1, 0.2, 0.3, 0], [0.4, 0.5, 0.6, 1]]
+    )
+    path.write_text("dx,0.1,0.2,0.3\n")
+    with pytest.raises(ValueError, match="line 1: 'dx' is not a number"):
+        TrajectoryOperator.from_file(path)
+    path.write_text("0.1,0.2,0.3,0\n0.4,0.5\n")
+    with pytest.raises(ValueError, match=r"rows of \[2, 4\] values"):
+        TrajectoryOperator.from_file(path)

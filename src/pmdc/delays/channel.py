@@ -97,7 +97,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         observation_loss: probability that an observation packet is lost.
         initial_action: applied until the first action arrives; zeros by default.
         control_period_ms: for millisecond delays; read from ``env.unwrapped.control_period_ms``
-            when not given.
+            when not given, and then the only value allowed.
         seed: used by the first ``reset()`` called without a seed, for the environment and the
             channel alike; ``reset(seed=s)`` reseeds both from ``s``.
 
@@ -136,8 +136,14 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             seed=seed,
         )
         gym.Wrapper.__init__(self, env)
+        system_period = getattr(env.unwrapped, "control_period_ms", None)
         if control_period_ms is None:
-            control_period_ms = getattr(env.unwrapped, "control_period_ms", None)
+            control_period_ms = system_period
+        elif system_period is not None and control_period_ms != system_period:
+            raise ValueError(
+                f"control_period_ms must be the environment's own, {system_period:g} ms, or "
+                f"None (read from it), got {control_period_ms!r}"
+            )
         self.action_delay: DelayDistribution = as_distribution(
             "action_delay", action_delay, control_period_ms
         )

@@ -14,10 +14,11 @@ import os
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from pmdc.numbers_csv import read_number_rows
 
 #: One-way latencies (ms) and their probabilities of the real-world Wi-Fi link measured by
 #: Bouteiller et al. (ICLR 2021, "Reinforcement Learning with Random Delays").
@@ -47,9 +48,20 @@ def _check_period(control_period_ms: float) -> float:
     return float(control_period_ms)
 
 
+#: The longest delay a channel takes, in steps: far past any link worth controlling across,
+#: and small enough that a packet's arrival time stays an exact integer.
+MAX_DELAY_STEPS = 10_000
+
+
 def _check_steps(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise ValueError(f"{name} must be a whole number of steps >= 0, got {value!r}")
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, np.integer))
+        or not 0 <= value <= MAX_DELAY_STEPS
+    ):
+        raise ValueError(
+            f"{name} must be a whole number of steps in [0, {MAX_DELAY_STEPS}], got {value!r}"
+        )
     return int(value)
 
 
@@ -60,6 +72,10 @@ def steps_from_milliseconds(name: str, milliseconds: float, control_period_ms: f
         ValueError: if it is negative or not a whole number of periods.
     """
     periods = milliseconds / _check_period(control_period_ms)
+    if not np.isfinite(periods) or periods > MAX_DELAY_STEPS:
+        raise ValueError(
+            f"{name} must be at most {MAX_DELAY_STEPS} control periods, got {milliseconds:g} ms"
+        )
     if milliseconds < 0 or not math.isclose(periods, round(periods), abs_tol=1e-9):
         raise ValueError(
             f"{name} must be a whole number of {control_period_ms:g} ms control periods >= 0, "
@@ -165,38 +181,29 @@ class TraceDelay(DelayDistribution):
         latencies = np.asarray(latencies_ms, dtype=np.float64)
         if latencies.ndim != 1 or latencies.size == 0:
             raise ValueError("latencies_ms must hold at least one value")
-        if np.any(~np.isfinite(latencies)) or np.any(latencies < 0):
-            raise ValueError(f"latencies_ms must be finite and >= 0 ms, got {latencies}")
         period = _check_period(control_period_ms)
+        longest = MAX_DELAY_STEPS * period
+        if np.any(~np.isfinite(latencies)) or np.any(latencies < 0) or np.any(latencies > longest):
+            raise ValueError(
+                f"latencies_ms must be in [0, {longest:g}] ms ({MAX_DELAY_STEPS} steps of "
+                f"{period:g} ms), got values from {latencies.min():g} to {latencies.max():g}"
+            )
         self.steps = np.ceil(latencies / period - 1e-9).astype(np.int64)
         self.min_steps, self.max_steps = int(self.steps.min()), int(self.steps.max())
         self._position = 0
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike[str], control_period_ms: float) -> TraceDelay:
-        """Read latencies (ms), one per line or comma-separated; a non-numeric header is skipped.
+        """Read latencies (ms), one per line or comma-separated.
+
+        :mod:`pmdc.numbers_csv`'s rule applies: a first line of text alone is a header.
 
         Raises:
             FileNotFoundError: if ``path`` does not exist.
-            ValueError: for a non-numeric or negative value.
+            ValueError: for a non-numeric, negative or too long value.
         """
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"latency trace {str(path)!r} does not exist")
-        cells = [
-            (number, cell.strip())
-            for number, line in enumerate(path.read_text().splitlines(), start=1)
-            for cell in line.split(",")
-            if cell.strip()
-        ]
-        if cells and not _is_number(cells[0][1]):
-            cells = [cell for cell in cells if cell[0] != cells[0][0]]  # the header line
-        for number, cell in cells:
-            if not _is_number(cell):
-                raise ValueError(
-                    f"latency trace {str(path)!r} line {number}: {cell!r} is not a number (ms)"
-                )
-        return cls([float(cell) for _, cell in cells], control_period_ms)
+        rows = read_number_rows(path, "latency trace")
+        return cls([value for row in rows for value in row], control_period_ms)
 
     def start_episode(self, rng: np.random.Generator) -> None:
         """Start this episode at a random place in the trace."""
@@ -210,14 +217,6 @@ class TraceDelay(DelayDistribution):
 
     def __repr__(self) -> str:
         return f"TraceDelay({len(self.steps)} packets, {self.min_steps}-{self.max_steps} steps)"
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def as_distribution(name: str, spec: Any, control_period_ms: float | None) -> DelayDistribution:

@@ -21,6 +21,8 @@ from pmdc.validation import check_integer
 
 #: Both simulations integrate in steps of this length; a control period must be a multiple.
 PHYSICS_STEP_MS = 2
+#: The longest control period: a second per step is already far slower than any arm is steered.
+MAX_CONTROL_PERIOD_MS = 1000
 
 
 def substeps_for(control_period_ms: float) -> int:
@@ -35,10 +37,11 @@ def substeps_for(control_period_ms: float) -> int:
         or not np.isfinite(control_period_ms)
         or substeps < 1
         or abs(substeps - round(substeps)) > 1e-9
+        or control_period_ms > MAX_CONTROL_PERIOD_MS
     ):
         raise ValueError(
-            f"control_period_ms must be a positive multiple of the {PHYSICS_STEP_MS} ms physics "
-            f"step, got {control_period_ms!r}"
+            f"control_period_ms must be a multiple of the {PHYSICS_STEP_MS} ms physics step in "
+            f"[{PHYSICS_STEP_MS}, {MAX_CONTROL_PERIOD_MS}] ms, got {control_period_ms!r}"
         )
     return round(substeps)
 

@@ -19,6 +19,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from pmdc.numbers_csv import read_number_rows
+
 LocalObservation = Mapping[str, np.ndarray]
 OperatorLike = Callable[[LocalObservation], np.ndarray]
 
@@ -185,14 +187,23 @@ class TrajectoryOperator:
 
     @classmethod
     def from_file(cls, path: str | os.PathLike[str]) -> TrajectoryOperator:
-        """Load a trajectory from ``.npy`` or ``.csv`` (one action per row, no header)."""
+        """Load a trajectory from ``.npy`` or ``.csv`` (one action per row).
+
+        In a CSV file a first line of text alone is a header (:mod:`pmdc.numbers_csv`'s rule).
+        """
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"operator trajectory file {str(path)!r} does not exist")
         if path.suffix == ".npy":
             actions = np.load(path)
         elif path.suffix == ".csv":
-            actions = np.loadtxt(path, delimiter=",", ndmin=2)
+            rows = read_number_rows(path, "operator trajectory file")
+            if len({len(row) for row in rows}) > 1:
+                raise ValueError(
+                    f"operator trajectory file {str(path)!r}: every row must hold one action "
+                    f"of the same size, got rows of {sorted({len(row) for row in rows})} values"
+                )
+            actions = np.array(rows, dtype=np.float64).reshape(len(rows), -1)
         else:
             raise ValueError(
                 f"operator trajectory file must end in .npy or .csv, got {str(path)!r}"
