@@ -169,9 +169,7 @@ def test_report_update_refuses_a_block_the_report_lacks_before_writing(
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"--update {readme}: block(s) table-iii are not among" in err
-    assert err.endswith(
-        "summary, table-ii, table-ii-iqm, table-ii-seeds, comparisons, failed-episodes, table-i\n"
-    )
+    assert err.endswith(", ".join(BLOCKS) + "\n") and "table-ii-policy" in err
     readme.write_text("no blocks here\n")
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
     assert "the file has no block to update" in capsys.readouterr().err

@@ -25,7 +25,15 @@ from pmdc.delays import PRESETS
 from pmdc.envs.base import LocalRemoteEnv
 from pmdc.evaluation import evaluate
 from pmdc.make import make_env
-from pmdc.rundir import CONFIG, EVALUATION, SUMMARY, atomic_write_json
+from pmdc.rundir import (
+    CONFIG,
+    EVALUATION,
+    SUMMARY,
+    atomic_write_json,
+    checked_directory,
+    exclusive,
+    read_json,
+)
 from pmdc.validation import check_integer, check_seed
 
 #: The default tuning grid: Kp 5, 10, ..., 60 and Kd 0, 1.25, ..., 5 (inside the default bounds).
@@ -199,11 +207,17 @@ def run_fixed_gains(config: FixedGainRunConfig, out: str | os.PathLike[str]) -> 
         ValueError: for a directory that holds another run, or gains outside the bounds,
             before any episode runs.
     """
-    out = Path(out)
+    out = checked_directory("out", out)
     wanted = json.loads(json.dumps(config.as_dict()))  # tuples as JSON lists
-    if (out / CONFIG).exists() and json.loads((out / CONFIG).read_text()) != wanted:
+    if (out / CONFIG).exists() and read_json(out / CONFIG) != wanted:
         raise ValueError(f"out {str(out)!r} already holds a different run")
     out.mkdir(parents=True, exist_ok=True)
+    with exclusive(out):
+        return _tune_and_evaluate(config, out, wanted)
+
+
+def _tune_and_evaluate(config: FixedGainRunConfig, out: Path, wanted: Any) -> dict[str, Any]:
+    """The work of :func:`run_fixed_gains`, in a directory it holds."""
     atomic_write_json(out / CONFIG, wanted)
     start = time.perf_counter()
     best = tune_fixed_gains(

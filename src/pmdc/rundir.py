@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import os
+import stat
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -19,15 +21,26 @@ METRICS = "metrics.csv"
 EVALUATION = "evaluation.npz"
 SUMMARY = "summary.json"
 CHECKPOINT = Path("checkpoints") / "latest.pt"
+#: Held (``flock``) by the process that trains the run; it names that process.
+LOCK = ".lock"
 
 
 @contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """A temporary path to write, renamed over ``path`` once the block ends without error."""
+    """A temporary path to write, renamed over ``path`` once the block ends without error.
+
+    On an error the temporary file is removed; a file replaced keeps its permission bits.
+    """
     path = Path(path)
     temporary = path.with_name(path.name + ".tmp")
-    yield temporary
-    os.replace(temporary, path)
+    try:
+        yield temporary
+        if path.exists():  # a rewritten file keeps its permissions
+            os.chmod(temporary, stat.S_IMODE(path.stat().st_mode))
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)  # nothing half-written is left behind
+        raise
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -39,9 +52,11 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
 def read_json(path: str | os.PathLike[str]) -> Any:
     """The JSON in ``path``; a ``ValueError`` naming the file if it is not JSON."""
     try:
-        return json.loads(Path(path).read_text())
+        return json.loads(Path(path).read_text(encoding="utf-8"))
     except json.JSONDecodeError as error:
         raise ValueError(f"{str(path)!r} is not valid JSON: {error}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{str(path)!r} is not a text (UTF-8) JSON file") from None
 
 
 def atomic_write_json(path: str | os.PathLike[str], data: Any) -> None:
@@ -54,6 +69,36 @@ def checked_directory(name: str, path: str | os.PathLike[str]) -> Path:
     if not str(os.fspath(path)).strip():
         raise ValueError(f"{name} must name a directory, got {str(os.fspath(path))!r}")
     return Path(path)
+
+
+@contextmanager
+def exclusive(run: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold ``run``'s lock while the block trains it: a second trainer of ``run`` is refused.
+
+    The lock is the kernel's (``flock``), so it goes with its process, however that ends; the
+    file keeps the holder's PID and command line for the message.
+
+    Raises:
+        ValueError: if another process holds it, naming that process.
+    """
+    import fcntl
+
+    path = Path(run) / LOCK
+    with path.open("a+", encoding="utf-8") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.seek(0)
+            holder = lock.read().strip() or "unknown"
+            raise ValueError(
+                f"run {str(run)!r} is being trained by another process ({holder}); "
+                "wait for it or stop it"
+            ) from None
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"pid {os.getpid()}: {' '.join(sys.argv)}\n")
+        lock.flush()
+        yield
 
 
 def is_finished(run: str | os.PathLike[str]) -> bool:

@@ -33,7 +33,7 @@ import pmdc
 from pmdc.baseline import KD_GRID, KP_GRID, FixedGainRunConfig, run_fixed_gains
 from pmdc.delays import PRESETS
 from pmdc.make import METHODS
-from pmdc.rundir import atomic_write_json, checked_directory, is_finished, read_json
+from pmdc.rundir import LOCK, atomic_write_json, checked_directory, is_finished, read_json
 from pmdc.sac import SAC_PRESETS
 from pmdc.train import RunConfig
 from pmdc.validation import check_integer
@@ -205,6 +205,16 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
     """
     out = Path(out)
     jobs = grid.jobs(seeds)
+    saved = _check_directory(grid, out)
+    if saved is not None:
+        seeds = max(saved["seeds"], seeds or grid.seeds)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / SWEEP_FILE, {"grid": grid.as_dict(), "seeds": seeds or grid.seeds})
+    return jobs
+
+
+def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
+    """Refuse ``out`` unless it is new, empty or a sweep of ``grid``; its record, if any."""
     record = out / SWEEP_FILE
     if record.exists():
         saved = _read_record(record)
@@ -216,14 +226,13 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
                 f"out {str(out)!r} holds a sweep of another grid "
                 f"(differs in {', '.join(changed)}); use another directory"
             )
-        seeds = max(saved["seeds"], seeds or grid.seeds)
-    elif out.exists() and (
-        not out.is_dir() or any(path.suffix != ".tmp" for path in out.iterdir())
+        return saved
+    if out.exists() and (
+        not out.is_dir()
+        or any(path.suffix != ".tmp" and path.name != LOCK for path in out.iterdir())
     ):
         raise ValueError(f"out {str(out)!r} exists and is not a pmdc sweep directory")
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(record, {"grid": grid.as_dict(), "seeds": seeds or grid.seeds})
-    return jobs
+    return None
 
 
 def _read_record(record: Path) -> dict[str, Any]:
@@ -295,10 +304,12 @@ def run_sweep(
             import ray  # noqa: F401
         except ImportError:
             raise ValueError("backend 'ray' needs Ray: pip install 'pmdc[ray]'") from None
-    checked_directory("out", out)
-    jobs = prepare(grid, out, seeds)
-    with _sweep_lock(Path(out)):
-        return _run_jobs(jobs, str(Path(out).resolve()), backend, workers, address, on_outcome)
+    out = checked_directory("out", out)
+    _check_directory(grid, out)  # before anything is written; again under the lock
+    out.mkdir(parents=True, exist_ok=True)
+    with _sweep_lock(out):
+        jobs = prepare(grid, out, seeds)
+        return _run_jobs(jobs, str(out.resolve()), backend, workers, address, on_outcome)
 
 
 @contextmanager
@@ -341,20 +352,27 @@ def _run_jobs(
     return [outcomes[job.name] for job in jobs]
 
 
-def _watch_parent() -> None:
-    """Exit this worker when the process that started it is gone (killed, for instance)."""
-    parent = os.getppid()
+def _watch_lifeline(lifeline: Any) -> None:
+    """Exit this worker as soon as the sweep's process is gone, however it ended.
+
+    ``lifeline`` is the reading end of a pipe whose only writing end the sweep's process holds
+    (it never writes): when that process ends, even by ``kill -9``, the kernel closes it and the
+    read here returns end-of-file. A worker's parent is the forkserver, not the sweep, so
+    watching the parent would not do.
+    """
 
     def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
+        try:
+            lifeline.recv_bytes()
+        except (EOFError, OSError):
+            pass
         os._exit(1)
 
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _local_worker(job: Job, root: str, connection: Any) -> None:
-    _watch_parent()
+def _local_worker(job: Job, root: str, connection: Any, lifeline: Any) -> None:
+    _watch_lifeline(lifeline)
     connection.send(run_job(job, root))
     connection.close()
 
@@ -395,6 +413,7 @@ def _run_local(
     # Workers run the code loaded when the sweep began, even if the files change meanwhile.
     context.set_forkserver_preload(["pmdc.sweep"])
     limit = workers or len(os.sched_getaffinity(0))
+    lifeline, lifeline_end = context.Pipe(duplex=False)  # the sweep keeps the only writing end
     queue = list(jobs)
     running: dict[Any, tuple[Job, Any, Any]] = {}  # process sentinel -> (job, process, pipe)
     with _terminate_on_sigterm():
@@ -404,7 +423,7 @@ def _run_local(
                     job = queue.pop(0)
                     reader, writer = context.Pipe(duplex=False)
                     process = context.Process(
-                        target=_local_worker, args=(job, root, writer), daemon=True
+                        target=_local_worker, args=(job, root, writer, lifeline), daemon=True
                     )
                     process.start()
                     writer.close()
@@ -418,6 +437,8 @@ def _run_local(
                 process.terminate()
             for _, process, _ in running.values():
                 process.join()
+            lifeline_end.close()
+            lifeline.close()
 
 
 def _outcome_of(job: Job, process: Any, reader: Any, root: str) -> Outcome:

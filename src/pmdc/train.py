@@ -27,7 +27,9 @@ import dataclasses
 import json
 import os
 import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,12 +47,14 @@ from pmdc.rundir import (
     CHECKPOINT,
     CONFIG,
     EVALUATION,
+    LOCK,
     METRICS,
     SUMMARY,
     atomic_path,
     atomic_write_json,
     atomic_write_text,
     checked_directory,
+    exclusive,
     read_json,
 )
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
@@ -145,8 +149,8 @@ class _Progress:
         self.bar.close()
 
 
-def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | None:
-    """Check the run directory before any work; the checkpoint to resume from, if any."""
+def _prepare(config: RunConfig, out: Path, *, resume: bool, load: bool) -> dict[str, Any] | None:
+    """Check the run directory before any work; the checkpoint to resume from, if ``load``."""
     config_path, checkpoint_path = out / CONFIG, out / CHECKPOINT
     if out.exists() and not out.is_dir():
         raise ValueError(f"out {str(out)!r} is a file, not a run directory")
@@ -172,12 +176,89 @@ def _prepare(config: RunConfig, out: Path, resume: bool) -> dict[str, Any] | Non
                     f"{key} was {old!r}, now {new!r}" for key, (old, new) in mismatched.items()
                 )
             )
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and any(path.name != LOCK for path in out.iterdir()):
         raise ValueError(f"out {str(out)!r} exists and is not a pmdc run directory")
-    if resume and checkpoint_path.exists():
-        checkpoint: dict[str, Any] = torch.load(checkpoint_path, weights_only=False)
-        return checkpoint
+    if load and resume and checkpoint_path.exists():
+        return _load_checkpoint(checkpoint_path)
     return None
+
+
+#: What every checkpoint holds.
+CHECKPOINT_KEYS = ("agent", "dynamics", "steps", "episode", "wall")
+
+
+def _load_checkpoint(path: Path) -> dict[str, Any]:
+    """The checkpoint in ``path``, or a one-line ``ValueError`` saying what is wrong with it."""
+    advice = f"start the run over in a new --out, or delete {str(path)!r} to retrain from step 0"
+    try:
+        checkpoint = torch.load(path, weights_only=False)
+    except Exception as error:  # torch raises many kinds for a damaged zip or pickle
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ValueError(
+            f"checkpoint {str(path)!r} cannot be read ({type(error).__name__}: {reason}): it is "
+            f"truncated or not a pmdc checkpoint; {advice}"
+        ) from None
+    missing = [
+        key for key in CHECKPOINT_KEYS if not isinstance(checkpoint, dict) or key not in checkpoint
+    ]
+    if missing:
+        raise ValueError(
+            f"checkpoint {str(path)!r} is not a pmdc checkpoint (it lacks {', '.join(missing)}); "
+            f"{advice}"
+        )
+    return checkpoint
+
+
+def _check_metrics(path: Path, checkpoint: dict[str, Any] | None) -> None:
+    """Refuse to continue a ``metrics.csv`` that disagrees with the checkpoint it resumes.
+
+    The file must start with the columns' header and hold, whole and numeric, at least the
+    checkpoint's episodes, the last of them ending at the checkpoint's step; rows after it
+    (episodes the checkpoint does not cover) are cut off by the resume.
+
+    Raises:
+        ValueError: naming the file and the mismatch.
+    """
+    if checkpoint is None or not path.exists():
+        if checkpoint is not None and checkpoint["episode"] > 0:
+            raise ValueError(_metrics_mismatch(path, "is missing", checkpoint))
+        return
+    try:
+        with path.open(encoding="utf-8", newline="") as file:
+            rows = list(csv.reader(file))
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise ValueError(_metrics_mismatch(path, f"cannot be read ({error})", checkpoint)) from None
+    if not rows or rows[0] != METRIC_COLUMNS:
+        raise ValueError(_metrics_mismatch(path, "does not start with its header", checkpoint))
+    episodes = checkpoint["episode"]
+    covered = rows[1 : episodes + 1]
+    for number, row in enumerate(covered, start=2):
+        if len(row) != len(METRIC_COLUMNS) or not all(_is_number(field) for field in row[:5]):
+            raise ValueError(_metrics_mismatch(path, f"line {number} is damaged", checkpoint))
+    if len(covered) < episodes:
+        raise ValueError(_metrics_mismatch(path, f"holds {len(covered)} episodes", checkpoint))
+    if episodes and int(float(covered[-1][1])) != checkpoint["steps"]:
+        raise ValueError(
+            _metrics_mismatch(
+                path, f"has episode {episodes - 1} end at step {covered[-1][1]}", checkpoint
+            )
+        )
+
+
+def _metrics_mismatch(path: Path, problem: str, checkpoint: dict[str, Any]) -> str:
+    return (
+        f"{str(path)!r} {problem}, where the checkpoint covers {checkpoint['episode']} episodes "
+        f"and {checkpoint['steps']} steps: the run's records are damaged; start it over in a "
+        "new --out"
+    )
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def train(
@@ -197,19 +278,45 @@ def train(
     out = checked_directory("out", out)
     if config.parallel_env:
         check_can_start()
-    checkpoint = _prepare(config, out, resume)
-    torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
-    torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
+    _prepare(config, out, resume=resume, load=False)  # every check before the first write
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / CONFIG, config.as_dict())  # first: the directory is now a run's
-    (out / CHECKPOINT).parent.mkdir(exist_ok=True)
+    with exclusive(out):
+        checkpoint = _prepare(config, out, resume=resume, load=True)  # now nobody else writes
+        _check_metrics(out / METRICS, checkpoint)
+        finished = _finished_summary(out, config)
+        if finished is not None:
+            return finished
+        torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
+        torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
+        (out / SUMMARY).unlink(missing_ok=True)  # a finished run extended is unfinished again
+        atomic_write_json(out / CONFIG, config.as_dict())  # first: the directory is now a run's
+        (out / CHECKPOINT).parent.mkdir(exist_ok=True)
 
-    build = EnvProcess if config.parallel_env else make_env
-    env = build(config.env_id, delay=config.delay, method=config.method, seed=config.seed)
-    try:
-        return _train(config, out, checkpoint, env, progress)
-    finally:
-        env.close()
+        build = EnvProcess if config.parallel_env else make_env
+        env = build(config.env_id, delay=config.delay, method=config.method, seed=config.seed)
+        try:
+            return _train(config, out, checkpoint, env, progress)
+        finally:
+            env.close()
+
+
+def _finished_summary(out: Path, config: RunConfig) -> dict[str, Any] | None:
+    """The summary of a run already finished with at least ``config.steps``; else ``None``.
+
+    Resuming such a run changes nothing: no re-evaluation, no new ``config.json``. A finished
+    run resumed with more steps goes on training from its final checkpoint.
+    """
+    if not (out / SUMMARY).is_file():
+        return None
+    summary = read_json(out / SUMMARY)
+    if not isinstance(summary, dict) or not isinstance(summary.get("steps"), int):
+        raise ValueError(
+            f"{str(out / SUMMARY)!r} is damaged (no step count); delete it and resume to "
+            "re-evaluate the run"
+        )
+    if summary["steps"] >= config.steps:
+        return summary
+    return None
 
 
 def _train(
@@ -229,9 +336,7 @@ def _train(
         steps, episode, wall_offset = checkpoint["steps"], checkpoint["episode"], checkpoint["wall"]
     _truncate_metrics(out / METRICS, episode)
 
-    from torch.utils.tensorboard import SummaryWriter
-
-    writer = SummaryWriter(str(out / "tensorboard"), purge_step=steps)
+    writer = _EventWriter(out / "tensorboard", purge_step=steps)
     bar = _Progress(config.steps, steps, progress)
     start = time.perf_counter() - wall_offset
     next_checkpoint = (steps // config.checkpoint_every + 1) * config.checkpoint_every
@@ -244,8 +349,15 @@ def _train(
             "episode": episode,
             "wall": time.perf_counter() - start,
         }
-        with atomic_path(out / CHECKPOINT) as temporary:
-            torch.save(state, temporary)
+        try:
+            with atomic_path(out / CHECKPOINT) as temporary:
+                torch.save(state, temporary)
+        except (OSError, RuntimeError) as error:  # torch reports a failed write as RuntimeError
+            raise OSError(
+                f"could not write the checkpoint {str(out / CHECKPOINT)!r} "
+                f"({_first_line(error)}); free disk space or make the folder writable, then "
+                "--resume: the run goes on from its previous checkpoint"
+            ) from None
 
     try:
         with (out / METRICS).open("a", newline="") as metrics_file:
@@ -283,6 +395,49 @@ def _train(
     return summary
 
 
+def _first_line(error: BaseException) -> str:
+    return (str(error).splitlines() or [type(error).__name__])[0]
+
+
+class _EventWriter:
+    """TensorBoard's ``SummaryWriter``, whose failures are one ``OSError`` naming its folder.
+
+    TensorBoard writes from a thread of its own, which on a failure (a full disk, say) prints
+    its own traceback and leaves the exception for the next call here; that thread stays quiet,
+    and the next call raises the one-line error.
+    """
+
+    def __init__(self, folder: Path, purge_step: int) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.folder = folder
+        self._hook = threading.excepthook
+        threading.excepthook = self._quiet
+        self._writer = self._guarded(SummaryWriter, str(folder), purge_step=purge_step)
+
+    def _quiet(self, args: threading.ExceptHookArgs) -> None:
+        if type(args.thread).__name__ != "_AsyncWriterThread":
+            self._hook(args)
+
+    def _guarded(self, call: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        try:
+            return call(*args, **kwargs)
+        except OSError as error:
+            raise OSError(
+                f"could not write TensorBoard events in {str(self.folder)!r} "
+                f"({_first_line(error)}); free disk space, then --resume"
+            ) from None
+
+    def add_scalar(self, tag: str, value: float, step: int) -> None:
+        self._guarded(self._writer.add_scalar, tag, value, step)
+
+    def close(self) -> None:
+        try:
+            self._guarded(self._writer.close)
+        finally:
+            threading.excepthook = self._hook
+
+
 def _dynamics_state(env: Any) -> dict[str, Any] | None:
     """The PMDC ensemble's state, for checkpoints; ``None`` for the other methods."""
     model = getattr(env, "model", None)
@@ -297,7 +452,8 @@ def _truncate_metrics(path: Path, episodes: int) -> None:
     """Keep the header and the first ``episodes`` rows: those the checkpoint covers."""
     if not path.exists():
         return
-    lines = path.read_text().splitlines(keepends=True)
+    with path.open(encoding="utf-8", newline="") as file:  # newline="": the rows' CRLF kept
+        lines = file.read().splitlines(keepends=True)
     atomic_write_text(path, "".join(lines[: episodes + 1]))
 
 
