@@ -19,6 +19,7 @@ from pmdc.baseline import (
 )
 from pmdc.blocks import blocks, copy_blocks
 from pmdc.delays import PRESETS
+from pmdc.dynamics import EnsembleDivergence
 from pmdc.envs.base import substeps_for
 from pmdc.make import METHODS
 from pmdc.report import BLOCKS as REPORT_BLOCKS
@@ -370,7 +371,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
-    except (ValueError, TypeError, OSError) as error:  # OSError: a file missing or unwritable
+    # OSError: a file missing or unwritable; EnsembleDivergence: a run's model blew up.
+    except (ValueError, TypeError, OSError, EnsembleDivergence) as error:
         print(f"pmdc {args.command}: error: {error}", file=sys.stderr)
         return 2
 

@@ -26,6 +26,16 @@ from pmdc.nets import BatchedMLP
 
 #: Floor on the normalisers' standard deviation, in the state's units (m, m/s).
 MIN_STD = 1e-4
+#: A prediction whose normalised input or output is further than this many standard deviations
+#: from the buffer's transitions means a diverged ensemble. Far beyond the largest runaway the
+#: paper grid's SBSP runs recovered from (an ensemble variance of 2e5, a spread of about 450 in
+#: the state's units, each of whose per-step changes has a standard deviation of millimetres);
+#: far below float overflow, which would otherwise be the first sign.
+DIVERGENCE_LIMIT = 1e6
+
+
+class EnsembleDivergence(RuntimeError):
+    """The ensemble's predictions left the states it has seen: training has diverged."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -262,15 +272,32 @@ class EnsembleDynamics:
         in_mean, in_std, out_mean, out_std = (t.numpy() for t in self._normalisers())
         row = np.concatenate([self.state_features(state), action])
         x = ((row - in_mean) / in_std).astype(np.float32)[None, None, :]  # (1, 1, in)
+        self._check_bounded("input", x)
         last = len(self._layers) - 1
         for index, (weight, bias) in enumerate(self._layers):
             x = x @ weight + bias  # (members, 1, out)
             if index < last:
                 x = np.maximum(x, 0.0)
+        self._check_bounded("output", x)
         predictions = (x[:, 0, :] * out_std + out_mean).astype(np.float64)
         if self.config.predict_difference:
             predictions = predictions + state
         return predictions
+
+    def _check_bounded(self, where: str, normalised: np.ndarray) -> None:
+        """Raise :class:`EnsembleDivergence` past :data:`DIVERGENCE_LIMIT` standard deviations.
+
+        NaN counts as past it.
+        """
+        largest = float(np.max(np.abs(normalised)))
+        if largest <= DIVERGENCE_LIMIT:
+            return
+        raise EnsembleDivergence(
+            f"the PMDC dynamics ensemble diverged after {self.gradient_steps} gradient steps: a "
+            f"prediction's {where} is {largest:.3g} standard deviations from the transitions "
+            f"in its buffer (the bound is {DIVERGENCE_LIMIT:g}); lower the ensemble's "
+            f"learning_rate (now {self.config.learning_rate:g}) or check its transitions"
+        )
 
     def __call__(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The ensemble's prediction: the members' mean (Algorithm 1, line 8)."""

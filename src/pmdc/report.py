@@ -20,7 +20,6 @@ Figures of merit, measured at the environment whatever a method's view rewards:
 from __future__ import annotations
 
 import csv
-import json
 import os
 import platform
 import warnings
@@ -35,8 +34,17 @@ import numpy as np
 from pmdc.blocks import mark
 from pmdc.delays import get_preset
 from pmdc.evaluation import Evaluation
-from pmdc.rundir import CONFIG, EVALUATION, METRICS, SUMMARY, atomic_path, atomic_write_text
+from pmdc.rundir import (
+    CONFIG,
+    EVALUATION,
+    METRICS,
+    SUMMARY,
+    atomic_path,
+    atomic_write_text,
+    read_json,
+)
 from pmdc.sweep import ERROR_FILE, Grid, load_sweep
+from pmdc.train import METRIC_COLUMNS
 
 REPORT_FILE = "REPORT.md"
 #: The marked blocks of ``REPORT.md`` that ``pmdc report --update FILE`` copies into ``FILE``.
@@ -112,9 +120,10 @@ class Run:
     delay: str
     seed: int
     directory: Path
-    status: str  # finished, unfinished, failed or missing
+    status: str  # finished, damaged, unfinished, failed or missing
     summary: dict[str, Any] = field(default_factory=dict)
     metrics: list[dict[str, str]] = field(default_factory=list)
+    problem: str = ""  # what is wrong with a damaged run's files
 
     @cached_property
     def policy_rewards(self) -> np.ndarray:
@@ -147,6 +156,50 @@ def _read_metrics(path: Path) -> list[dict[str, str]]:
     return [row for row in rows if None not in row.values() and row.get("env_steps")]
 
 
+#: What a finished run's ``summary.json`` must hold.
+SUMMARY_KEYS = ("steps", "wall_time", "eval_episodes", "eval_reward_mean", "eval_reward_std")
+
+
+def _damage(run: Path, method: str) -> str | None:
+    """What is wrong with the files of the finished run ``run``, or ``None`` if nothing.
+
+    ``summary.json`` must hold its figures, ``evaluation.npz`` must load with that many episodes,
+    and a learned run's ``metrics.csv`` must hold every episode the summary counts, whole, with
+    the last ending at the summary's step count.
+    """
+    try:
+        summary = read_json(run / SUMMARY)
+    except ValueError as error:
+        return str(error)
+    missing = [key for key in SUMMARY_KEYS if not isinstance(summary, dict) or key not in summary]
+    if missing:
+        return f"{SUMMARY} lacks {', '.join(missing)}"
+    try:
+        episodes = Evaluation.load(run / EVALUATION).rewards.shape[0]
+    except Exception as error:  # numpy raises several kinds for a damaged or missing archive
+        return f"{EVALUATION} cannot be read ({type(error).__name__})"
+    if episodes != summary["eval_episodes"]:
+        return f"{EVALUATION} holds {episodes} episodes, {SUMMARY} says {summary['eval_episodes']}"
+    if method == "pd":
+        return None
+    path = run / METRICS
+    try:
+        with path.open(encoding="utf-8", newline="") as file:
+            rows = list(csv.reader(file))
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        return f"{METRICS} cannot be read ({type(error).__name__})"
+    if not rows or rows[0] != METRIC_COLUMNS:
+        return f"{METRICS} does not start with its header"
+    for number, row in enumerate(rows[1:], start=2):
+        if len(row) != len(METRIC_COLUMNS) or not row[1].isdigit():
+            return f"{METRICS} line {number} is damaged"
+    if "episodes" in summary and len(rows) - 1 != summary["episodes"]:
+        return f"{METRICS} holds {len(rows) - 1} episodes, {SUMMARY} says {summary['episodes']}"
+    if int(rows[-1][1]) != summary["steps"]:
+        return f"{METRICS} ends at step {rows[-1][1]}, {SUMMARY} says {summary['steps']}"
+    return None
+
+
 def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
     """The sweep's grid, its seeds and every run it asked for, with what each has written.
 
@@ -164,8 +217,10 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
     for job in grid.jobs(seeds):
         method, delay, seed = job.name.split("/")
         run = directory / job.name
+        problem = ""
         if (run / SUMMARY).is_file():
-            status = "finished"
+            problem = _damage(run, method) or ""
+            status = "damaged" if problem else "finished"
         elif (run / ERROR_FILE).is_file():
             status = "failed"
         elif (run / CONFIG).is_file():
@@ -179,8 +234,9 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
                 seed=int(seed.removeprefix("seed-")),
                 directory=run,
                 status=status,
-                summary=json.loads((run / SUMMARY).read_text()) if status == "finished" else {},
+                summary=read_json(run / SUMMARY) if status == "finished" else {},
                 metrics=_read_metrics(run / METRICS),
+                problem=problem,
             )
         )
     return grid, seeds, runs
@@ -797,6 +853,12 @@ def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:
         lines += [
             f"- `{run.directory.relative_to(directory)}`: {run.status}"
             + (f" ({run.steps_done} steps so far)" if run.status == "unfinished" else "")
+            + (
+                f": {run.problem}; delete the run's directory and rerun `pmdc reproduce` to "
+                "train it again"
+                if run.status == "damaged"
+                else ""
+            )
             for run in of_seed
             if run.status != "finished"
         ]

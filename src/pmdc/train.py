@@ -39,7 +39,7 @@ import torch
 
 import pmdc
 from pmdc.delays import PRESETS
-from pmdc.dynamics import EnsembleDynamics
+from pmdc.dynamics import EnsembleDivergence, EnsembleDynamics
 from pmdc.evaluation import episode_seed, evaluate
 from pmdc.make import METHODS, make_env
 from pmdc.parallel import EnvProcess, check_can_start, on_env
@@ -365,7 +365,12 @@ def _train(
             if metrics_file.tell() == 0:
                 metrics.writeheader()
             while steps < config.steps:
-                row, losses = run_episode(env, agent, config.sac, episode, config.seed, steps)
+                try:
+                    row, losses = run_episode(env, agent, config.sac, episode, config.seed, steps)
+                except EnsembleDivergence as error:
+                    raise EnsembleDivergence(
+                        f"{error} (episode {episode}, from step {steps})"
+                    ) from None
                 steps = row["env_steps"]
                 row["wall_time"] = round(time.perf_counter() - start, 3)
                 metrics.writerow(row)
