@@ -7,12 +7,13 @@ same sweep and the same run are started again and again and killed (SIGKILL, or 
 SIGTERM) after a random, seeded delay, until both have finished. After every kill it checks:
 
 * no process of the killed command is left (sweep workers, the forkserver);
-* no temporary file (``*.tmp``) is left anywhere;
 * every run that had finished before is unchanged, file for file;
 
-and at the end, that every run equals the uninterrupted one (metrics, evaluation, summary;
-wall times aside), so no episode was lost, repeated or trained twice. It prints the number of
-kills survived last.
+and at the end, that no temporary file (``*.tmp``) is left: a write cut short by SIGKILL cannot
+remove its own, so the next process to hold the run's lock must (the count of those it cleaned
+is printed), and that every run equals the uninterrupted one
+(metrics, evaluation, summary; wall times aside), so no episode was lost, repeated or trained
+twice. It prints the number of kills survived last.
 
     python benchmarks/fault_injection.py [--kills 50] [--seed 0] [--work DIR]
 """
@@ -121,9 +122,16 @@ class Violation(AssertionError):
 
 
 def kill_cycle(
-    command: list[str], root: Path, rng: np.random.Generator, frozen: dict[str, dict[str, object]]
+    command: list[str],
+    root: Path,
+    rng: np.random.Generator,
+    frozen: dict[str, dict[str, object]],
+    cut_short: set[Path],
 ) -> bool:
-    """Start ``command``, kill it after a random delay; False once it finished before the kill."""
+    """Start ``command``, kill it after a random delay; False once it finished before the kill.
+
+    Adds to ``cut_short`` the temporary files found after the kill.
+    """
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + float(rng.uniform(1.5, 8.0))
     family: set[int] = set()
@@ -135,15 +143,15 @@ def kill_cycle(
         if process.returncode != 0:
             raise Violation(f"{command[2:4]} failed: {err.decode()[-2000:]}")
         return False
-    process.send_signal(signal.SIGTERM if rng.random() < 0.2 else signal.SIGKILL)
+    stop = signal.SIGTERM if rng.random() < 0.2 else signal.SIGKILL
+    process.send_signal(stop)
     process.wait()
     settle = time.monotonic() + 10
     while alive := [pid for pid in family if Path(f"/proc/{pid}").exists()]:
         if time.monotonic() > settle:
             raise Violation(f"processes {alive} outlived the killed {command[2:4]}")
         time.sleep(0.05)
-    if leftovers := list(root.rglob("*.tmp")):
-        raise Violation(f"temporary files left: {leftovers}")
+    cut_short |= set(root.rglob("*.tmp"))
     for name, prints in frozen.items():
         if fingerprint(root / name) != prints:
             raise Violation(f"finished run {name} changed after a kill")
@@ -176,24 +184,27 @@ def main() -> None:
 
     rng = np.random.default_rng(args.seed)
     frozen: dict[str, dict[str, object]] = {}
+    cut_short: set[Path] = set()
     kills, sweep_done, run_done, first_run = 0, False, False, True
     while kills < args.kills and not (sweep_done and run_done):
         # About two kills of the sweep for every kill of the single run.
         if not sweep_done and (run_done or rng.random() < 2 / 3):
-            if kill_cycle(sweep_command(faulty / "sweep"), faulty, rng, frozen):
+            if kill_cycle(sweep_command(faulty / "sweep"), faulty, rng, frozen, cut_short):
                 kills += 1
             else:
                 sweep_done = True
         else:
             command = run_command(faulty / "run", resume=not first_run)
             first_run = False
-            if kill_cycle(command, faulty, rng, frozen):
+            if kill_cycle(command, faulty, rng, frozen, cut_short):
                 kills += 1
             else:
                 run_done = True
     # Finish whatever the kills left unfinished, then compare with the reference.
     subprocess.run(sweep_command(faulty / "sweep"), check=True)
     subprocess.run(run_command(faulty / "run", resume=True), check=True, capture_output=True)
+    if leftovers := sorted(faulty.rglob("*.tmp")):
+        raise Violation(f"temporary files left at the end: {leftovers}")
     expected, got = finished_runs(reference), finished_runs(faulty)
     if set(expected) != set(got):
         raise Violation(f"runs differ: {sorted(set(expected) ^ set(got))}")
@@ -204,6 +215,7 @@ def main() -> None:
         f"{len(expected)} runs equal to uninterrupted ones, no process or temporary file left, "
         f"no finished run changed ({time.perf_counter() - start:.0f} s)"
     )
+    print(f"temporary files a SIGKILL cut short, all cleaned by the next holder: {len(cut_short)}")
     print(f"kills survived: {kills} of {kills}")
 
 

@@ -266,3 +266,15 @@ def test_a_diverging_ensemble_stops_with_a_message_naming_it(tmp_path: Path) -> 
                 assert np.isfinite(info.get("ensemble_variance", 0.0))
                 done = terminated or truncated
     assert "standard deviations from the transitions in its buffer" in str(caught.value)
+
+
+def test_a_temporary_left_by_a_killed_write_is_removed_by_the_next_trainer(
+    tmp_path: Path,
+) -> None:
+    run = tmp_path / "run"
+    train(quick(steps=100), run, progress=False)
+    (run / "summary.json").unlink()
+    stale = run / "checkpoints" / "latest.pt.tmp"
+    stale.write_bytes(b"cut short by kill -9")
+    train(quick(steps=200), run, resume=True, progress=False)
+    assert not list(run.rglob("*.tmp"))

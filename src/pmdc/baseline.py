@@ -33,6 +33,7 @@ from pmdc.rundir import (
     checked_directory,
     exclusive,
     read_json,
+    remove_temporaries,
 )
 from pmdc.validation import check_integer, check_seed
 
@@ -213,6 +214,7 @@ def run_fixed_gains(config: FixedGainRunConfig, out: str | os.PathLike[str]) -> 
         raise ValueError(f"out {str(out)!r} already holds a different run")
     out.mkdir(parents=True, exist_ok=True)
     with exclusive(out):
+        remove_temporaries(out)
         return _tune_and_evaluate(config, out, wanted)
 
 

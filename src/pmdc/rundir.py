@@ -101,6 +101,17 @@ def exclusive(run: str | os.PathLike[str]) -> Iterator[None]:
         yield
 
 
+def remove_temporaries(folder: str | os.PathLike[str]) -> None:
+    """Remove the ``*.tmp`` files in ``folder`` and its subfolders.
+
+    A write killed outright (``kill -9``) cannot remove its temporary file; the next process to
+    hold the folder's lock does, before it writes anything.
+    """
+    for temporary in Path(folder).rglob("*.tmp"):
+        if temporary.is_file():
+            temporary.unlink(missing_ok=True)
+
+
 def is_finished(run: str | os.PathLike[str]) -> bool:
     """Whether ``run`` holds a finished run (its ``summary.json``)."""
     return (Path(run) / SUMMARY).is_file()

@@ -308,6 +308,8 @@ def run_sweep(
     _check_directory(grid, out)  # before anything is written; again under the lock
     out.mkdir(parents=True, exist_ok=True)
     with _sweep_lock(out):
+        for temporary in out.glob("*.tmp"):  # the sweep's own (its runs clean their own)
+            temporary.unlink(missing_ok=True)
         jobs = prepare(grid, out, seeds)
         return _run_jobs(jobs, str(out.resolve()), backend, workers, address, on_outcome)
 

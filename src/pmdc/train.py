@@ -56,6 +56,7 @@ from pmdc.rundir import (
     checked_directory,
     exclusive,
     read_json,
+    remove_temporaries,
 )
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
 from pmdc.validation import check_integer, check_seed
@@ -281,7 +282,8 @@ def train(
     _prepare(config, out, resume=resume, load=False)  # every check before the first write
     out.mkdir(parents=True, exist_ok=True)
     with exclusive(out):
-        checkpoint = _prepare(config, out, resume=resume, load=True)  # now nobody else writes
+        remove_temporaries(out)  # left by a write killed outright; nobody else writes now
+        checkpoint = _prepare(config, out, resume=resume, load=True)
         _check_metrics(out / METRICS, checkpoint)
         finished = _finished_summary(out, config)
         if finished is not None:
