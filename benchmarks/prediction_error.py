@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 import pmdc
-from pmdc.delays import RandomDelay, get_preset
+from pmdc.delays import RandomDelay, parse_delay
 from pmdc.dynamics import DynamicsConfig
 from pmdc.wrappers import PredictiveDelayCorrection
 
@@ -51,9 +51,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
 
-    preset = get_preset(args.delay)
+    preset = parse_delay(args.delay)
     truth = TrueStates(gym.make(args.env))
-    channel = RandomDelay(truth, preset.action_delay, preset.observation_delay)
+    channel = RandomDelay(truth, **preset.channel_arguments(truth.unwrapped.control_period_ms))
     config = DynamicsConfig(learning_rate=args.learning_rate)
     env = PredictiveDelayCorrection(channel, args.predictor, dynamics_config=config, seed=0)
     alpha = env.alpha

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 import pmdc  # noqa: F401  (registers the environments)
-from pmdc.delays import RandomDelay, get_preset
+from pmdc.delays import RandomDelay, parse_delay
 from pmdc.predictors import ABSP, SBSP
 from pmdc.rundir import CHECKPOINT, CONFIG, is_finished
 from pmdc.sac import SAC, SACConfig
@@ -61,9 +61,9 @@ def main() -> None:
     torch.set_num_threads(1)
 
     checkpoint = torch.load(args.run / CHECKPOINT, weights_only=False)
-    preset = get_preset(config["delay"])
+    preset = parse_delay(config["delay"])
     truth = TrueStates(gym.make(config["env_id"]))
-    channel = RandomDelay(truth, preset.action_delay, preset.observation_delay)
+    channel = RandomDelay(truth, **preset.channel_arguments(truth.unwrapped.control_period_ms))
     driving = "sbsp" if config["method"] == "pmdc" else "absp"
     env = PredictiveDelayCorrection(channel, driving, learn=False, seed=0)
     env.model.load_state_dict(checkpoint["dynamics"])

@@ -61,5 +61,5 @@ def test_a_fixed_gain_run_writes_a_run_directory(tmp_path: Path) -> None:
     run_fixed_gains(config, tmp_path / "pd")  # the same run again is fine
     with pytest.raises(ValueError, match="already holds a different run"):
         run_fixed_gains(dataclasses.replace(config, eval_episodes=4), tmp_path / "pd")
-    with pytest.raises(ValueError, match="delay must be one of"):
+    with pytest.raises(ValueError, match="'slow' is neither a preset"):
         FixedGainRunConfig(delay="slow")

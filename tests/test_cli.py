@@ -78,7 +78,7 @@ def test_eval_under_a_delay_preset(capsys: pytest.CaptureFixture[str]) -> None:
     delayed = capsys.readouterr().out
     assert main(argv) == 0
     direct = capsys.readouterr().out
-    assert "paper-250-290: action 24" in delayed
+    assert "paper-250-290: action 24 steps (960 ms)" in delayed
 
     def error(out: str) -> float:
         return float(out.split("tracking error ")[1].split(" ")[0])
@@ -121,3 +121,28 @@ def test_train_refuses_out_of_range_numbers_before_writing(
     assert main([*argv, "--out", ""]) == 2
     assert "out must name a directory, got ''" in capsys.readouterr().err
     assert set(Path.cwd().iterdir()) == before
+
+
+def test_delays_explains_a_specification(capsys: pytest.CaptureFixture[str]) -> None:
+    spec = "action=320ms observation=40ms-200ms observation_loss=0.05"
+    assert main(["delays", spec, "--control-period-ms", "20"]) == 0
+    assert capsys.readouterr().out == (
+        f"{spec}: action 16 steps (320 ms) + observation 2-10 steps (40-200 ms), "
+        "observation loss 5% at 20 ms/step\n"
+    )
+    assert main(["delays", "action=30ms observation=0"]) == 2
+    assert "must be a whole number of 40 ms control periods" in capsys.readouterr().err
+    assert main(["delays", "action=fast"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "action delay must be steps (24), milliseconds" in err
+
+
+def test_eval_takes_the_delay_flags(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["eval", "--env", POINT_MASS, "--kp", "50", "--kd", "0", "--episodes", "1"]
+    assert main([*argv, "--delay", "paper-250-290", "--observation-loss", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("action=24 observation=1-5 observation_loss=0.05: action 24 steps")
+    assert main([*argv, "--action-delay", "8", "--observation-delay", "1-5"]) == 0
+    assert capsys.readouterr().out.startswith("paper-90-130: ")  # the same as the preset
+    assert main([*argv, "--observation-loss", "1.5"]) == 2
+    assert "observation_loss must be a probability in [0, 1), got 1.5" in capsys.readouterr().err

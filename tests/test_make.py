@@ -3,19 +3,23 @@ import numpy as np
 import pytest
 
 import pmdc
-from pmdc.delays import PRESETS, RandomDelay, get_preset
+from pmdc.delays import PRESETS, RandomDelay, describe_preset, get_preset
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 
 def test_presets_are_the_papers_in_steps() -> None:
-    assert {name: (p.action_delay, p.observation_delay) for name, p in PRESETS.items()} == {
-        "none": (0, (0, 0)),
-        "paper-90-130": (8, (1, 5)),
-        "paper-170-210": (16, (1, 5)),
-        "paper-250-290": (24, (1, 5)),
+    steps = {}
+    for name, preset in PRESETS.items():
+        action, observation = preset.distributions(40)
+        steps[name] = (repr(action), repr(observation))
+    assert steps == {
+        "none": ("ConstantDelay(0)", "ConstantDelay(0)"),
+        "paper-90-130": ("ConstantDelay(8)", "UniformDelay(1, 5)"),
+        "paper-170-210": ("ConstantDelay(16)", "UniformDelay(1, 5)"),
+        "paper-250-290": ("ConstantDelay(24)", "UniformDelay(1, 5)"),
     }
-    assert get_preset("paper-250-290").describe(40) == (
+    assert describe_preset(get_preset("paper-250-290"), 40) == (
         "paper-250-290: action 24 + observation 1-5 steps = 1000-1160 ms at 40 ms/step "
         "(paper label 250-290 ms at 10 ms/step)"
     )
@@ -51,7 +55,7 @@ def test_make_env_passes_environment_arguments() -> None:
     ("kwargs", "message"),
     [
         ({"method": "ppo"}, "method must be one of"),
-        ({"delay": "paper-1-2"}, "delay must be one of"),
+        ({"delay": "paper-1-2"}, "'paper-1-2' is neither a preset"),
         ({"env_id": "NoSuchEnv-v9"}, "is not a registered environment"),
     ],
 )

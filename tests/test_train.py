@@ -81,7 +81,7 @@ def test_a_directory_with_another_run_is_refused(tmp_path: Path) -> None:
     ("overrides", "message"),
     [
         ({"method": "ppo"}, "method must be one of"),
-        ({"delay": "paper-1-2"}, "delay must be one of"),
+        ({"delay": "paper-1-2"}, "'paper-1-2' is neither a preset"),
         ({"steps": 0}, "steps must be an integer >= 1, got 0"),
         ({"seed": -1}, r"seed must be an integer in \[0, 4294967295\], got -1"),
         ({"preset": "huge"}, "preset must be one of"),

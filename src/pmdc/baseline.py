@@ -21,8 +21,8 @@ import gymnasium as gym
 import numpy as np
 
 import pmdc
-from pmdc.delays import PRESETS
-from pmdc.envs.base import LocalRemoteEnv
+from pmdc.delays import parse_delay
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, LocalRemoteEnv
 from pmdc.evaluation import evaluate
 from pmdc.make import make_env
 from pmdc.rundir import (
@@ -185,8 +185,9 @@ class FixedGainRunConfig:
     eval_episodes: int = 10
 
     def __post_init__(self) -> None:
-        if self.delay not in PRESETS:
-            raise ValueError(f"delay must be one of {list(PRESETS)}, got {self.delay!r}")
+        spec = parse_delay(self.delay)
+        spec.distributions(DEFAULT_CONTROL_PERIOD_MS)
+        object.__setattr__(self, "delay", spec.text)
         if self.env_id not in pmdc.ENV_IDS:
             raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
         check_seed("seed", self.seed)

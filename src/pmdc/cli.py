@@ -18,7 +18,7 @@ from pmdc.baseline import (
     tune_fixed_gains,
 )
 from pmdc.blocks import blocks, copy_blocks
-from pmdc.delays import PRESETS
+from pmdc.delays import PRESETS, DelaySpec, describe_preset, parse_delay
 from pmdc.dynamics import EnsembleDivergence
 from pmdc.envs.base import substeps_for
 from pmdc.make import METHODS
@@ -42,9 +42,64 @@ def _float_list(text: str) -> list[float]:
         ) from None
 
 
+def _add_delay_arguments(parser: argparse.ArgumentParser, default: str) -> None:
+    """``--delay SPEC`` and the flags that change one setting of it (:mod:`pmdc.delays.spec`)."""
+    group = parser.add_argument_group(
+        "delay", "a delay specification; the other flags change one setting of --delay"
+    )
+    group.add_argument(
+        "--delay",
+        default=default,
+        help="a preset (`pmdc delays` lists them) or settings such as 'action=24 "
+        "observation=1-5 observation_loss=0.05' (default: %(default)s)",
+    )
+    group.add_argument(
+        "--action-delay", help="24 (steps), 320ms, a range 1-5 or 40ms-200ms, wifi, trace:F.csv"
+    )
+    group.add_argument("--observation-delay", help="the same forms, for observations")
+    group.add_argument("--action-loss", help="probability that an action packet is lost")
+    group.add_argument("--observation-loss", help="the same, for observation packets")
+
+
+def _delay_spec(args: argparse.Namespace) -> DelaySpec:
+    """``--delay`` with the single-setting flags applied: one :class:`DelaySpec`."""
+    spec = parse_delay(args.delay, "--delay")
+    changes: dict[str, Any] = {}
+    for flag, key in (
+        ("action_delay", "action"),
+        ("observation_delay", "observation"),
+        ("action_loss", "action_loss"),
+        ("observation_loss", "observation_loss"),
+    ):
+        value = getattr(args, flag)
+        if value is None:
+            continue
+        if key.endswith("_loss"):
+            try:
+                value = float(value)
+            except ValueError:
+                raise ValueError(
+                    f"--{flag.replace('_', '-')} must be a probability in [0, 1), got {value!r}"
+                ) from None
+        changes[key] = value
+    if not changes:
+        return spec
+    try:
+        return spec.replaced(**changes)
+    except ValueError as error:
+        raise ValueError(f"the delay flags: {error}") from None
+
+
+def _delay_line(spec: DelaySpec, control_period_ms: float) -> str:
+    return f"{spec.text}: {spec.describe(control_period_ms)}"
+
+
 def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
-    """The settings every evaluation of a command shares: delay preset and environment."""
-    return {"delay": args.delay, "env_kwargs": {"control_period_ms": args.control_period_ms}}
+    """The settings every evaluation of a command shares: delay and environment."""
+    return {
+        "delay": _delay_spec(args).text,
+        "env_kwargs": {"control_period_ms": args.control_period_ms},
+    }
 
 
 def _describe(result: TrackingResult) -> str:
@@ -69,13 +124,7 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
         help="control period, a multiple of 2 ms (default: %(default)s)",
     )
     parser.add_argument("--seed", type=int, default=0, help="first episode seed")
-    parser.add_argument(
-        "--delay",
-        default="none",
-        choices=list(PRESETS),
-        help="delay preset between the gains and the remote site (default: %(default)s); "
-        "`pmdc delays` lists them in steps and milliseconds",
-    )
+    _add_delay_arguments(parser, default="none")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -93,7 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
 
     delays = commands.add_parser(
-        "delays", help="list the delay presets in steps and in milliseconds"
+        "delays", help="what a delay specification means, or the presets, in steps and ms"
+    )
+    delays.add_argument(
+        "spec",
+        nargs="?",
+        help="a delay specification (default: list the presets), e.g. 'action=320ms "
+        "observation=40ms-200ms observation_loss=0.05'",
     )
     delays.add_argument(
         "--control-period-ms",
@@ -104,12 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser("train", help="train SAC, A-SAC, PMDC or PMDC-ABSP into a run dir")
     train.add_argument("--method", default="pmdc", choices=METHODS, help="(default: %(default)s)")
-    train.add_argument(
-        "--delay",
-        default="paper-250-290",
-        choices=list(PRESETS),
-        help="delay preset (default: %(default)s); `pmdc delays` lists them",
-    )
+    _add_delay_arguments(train, default="paper-250-290")
     train.add_argument("--steps", type=int, default=80_000, help="agent steps (default: 80000)")
     train.add_argument("--seed", type=int, default=0, help="the run's seed (default: 0)")
     train.add_argument("--out", required=True, help="run directory")
@@ -207,15 +257,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _delays(args: argparse.Namespace) -> int:
     substeps_for(args.control_period_ms)  # refuses a period that is not a multiple of 2 ms
+    if args.spec is not None:
+        print(_delay_line(parse_delay(args.spec, "spec"), args.control_period_ms))
+        return 0
     for preset in PRESETS.values():
-        print(preset.describe(args.control_period_ms))
+        print(describe_preset(preset, args.control_period_ms))
     return 0
 
 
 def _train(args: argparse.Namespace) -> int:
     config = RunConfig(
         method=args.method,
-        delay=args.delay,
+        delay=_delay_spec(args).text,
         steps=args.steps,
         seed=args.seed,
         env_id=args.env,
@@ -232,7 +285,7 @@ def _train(args: argparse.Namespace) -> int:
         print(f"pmdc train: interrupted; continue with --resume --out {args.out}", file=sys.stderr)
         return 130
     print(
-        f"{args.method} under {args.delay}: {summary['steps']} steps in "
+        f"{args.method} under {config.delay}: {summary['steps']} steps in "
         f"{summary['wall_time']:.0f} s; deterministic evaluation over "
         f"{summary['eval_episodes']} episodes: reward per step "
         f"{summary['eval_reward_mean']:.4f} ± {summary['eval_reward_std']:.4f}"
@@ -322,7 +375,7 @@ def _eval(args: argparse.Namespace) -> int:
     result = evaluate_fixed_gains(
         args.env, args.kp, args.kd, episodes=args.episodes, seed=args.seed, **_run_settings(args)
     )
-    print(PRESETS[args.delay].describe(args.control_period_ms))
+    print(_delay_line(_delay_spec(args), args.control_period_ms))
     print(_describe(result))
     return 0
 
@@ -338,7 +391,7 @@ def _tune_pd(args: argparse.Namespace) -> int:
         seed=args.seed,
         **_run_settings(args),
     )
-    print(PRESETS[args.delay].describe(args.control_period_ms))
+    print(_delay_line(_delay_spec(args), args.control_period_ms))
     print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
     for result in results[:5]:
         print("  " + _describe(result))
@@ -351,7 +404,7 @@ def _tune_pd(args: argparse.Namespace) -> int:
         seed=HELD_OUT_SEED + args.seed,
         **_run_settings(args),
     )
-    print(f"best fixed gains on held-out seeds, delay {args.delay}:")
+    print(f"best fixed gains on held-out seeds, delay {_delay_spec(args).text}:")
     print("  " + _describe(held_out))
     return 0
 

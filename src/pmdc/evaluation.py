@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from pmdc.delays import get_preset
+from pmdc.delays import parse_delay
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.rundir import atomic_path
 
 #: Evaluation episodes draw their seeds from ``seed + EVALUATION_SEED_OFFSET``, away from training.
@@ -81,15 +82,19 @@ class Evaluation:
                 gains=arrays["gains"] if "gains" in arrays.files else None,
             )
 
-    def policy_gains(self, delay: str) -> np.ndarray | None:
+    def policy_gains(
+        self, delay: str, control_period_ms: float = DEFAULT_CONTROL_PERIOD_MS
+    ) -> np.ndarray | None:
         """The ``(Kp, Kd)`` the policy chose, ``(steps, 2)`` over all episodes; None unrecorded.
 
-        Each episode's first alpha steps (the preset ``delay``'s constant action delay) are left
-        out: the channel's initial action applies there, before the first chosen gains arrive.
+        Each episode's first alpha steps (the smallest action delay of the specification
+        ``delay``) are left out: the channel's initial action applies there, before the first
+        chosen gains can arrive.
         """
         if self.gains is None:
             return None
-        return self.gains[:, get_preset(delay).action_delay :].reshape(-1, 2)
+        alpha = parse_delay(delay).action_steps(control_period_ms)
+        return self.gains[:, alpha:].reshape(-1, 2)
 
     def best_episode(self) -> int:
         """The episode with the highest mean reward: the one Fig. 3 (g–i) shows."""

@@ -7,12 +7,13 @@ from typing import Any
 import gymnasium as gym
 
 from pmdc.delays import (
-    DelayPreset,
+    DelaySpec,
     RandomDelay,
     augmented_view,
     augmented_view_without_ages,
-    get_preset,
+    parse_delay,
 )
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 
 #: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight
 #: and the delays (``asac-no-age``: the actions only), ``pmdc`` and ``pmdc-absp`` see the predicted
@@ -23,7 +24,7 @@ METHODS = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp")
 def make_env(
     env_id: str,
     *,
-    delay: str | DelayPreset = "none",
+    delay: str | DelaySpec = "none",
     method: str = "sac",
     seed: int | None = None,
     pmdc_kwargs: dict[str, Any] | None = None,
@@ -33,8 +34,9 @@ def make_env(
 
     Args:
         env_id: a registered environment, for instance ``"pmdc/LocalRemotePush-v0"``.
-        delay: a preset name (``none``, ``paper-90-130``, ``paper-170-210``, ``paper-250-290``)
-            or a :class:`~pmdc.delays.DelayPreset`.
+        delay: a delay specification (:mod:`pmdc.delays.spec`: a preset name such as
+            ``paper-250-290``, or settings such as ``"action=320ms observation=40ms-200ms
+            observation_loss=0.05"``) or a :class:`~pmdc.delays.DelaySpec`.
         method: ``"sac"`` (the unseen view), ``"asac"`` (the augmented view with the delays),
             ``"asac-no-age"`` (the augmented view without them), ``"pmdc"`` (SBSP prediction) or
             ``"pmdc-absp"`` (ABSP prediction).
@@ -55,17 +57,19 @@ def make_env(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
-    preset = delay if isinstance(delay, DelayPreset) else get_preset(delay)
+    spec = parse_delay(delay)
     try:
         gym.spec(env_id)
     except gym.error.Error as error:
         raise ValueError(f"env_id {env_id!r} is not a registered environment: {error}") from None
-    channel = RandomDelay(
-        gym.make(env_id, **env_kwargs),
-        preset.action_delay,
-        preset.observation_delay,
-        seed=seed,
-    )
+    system = gym.make(env_id, **env_kwargs)
+    period = getattr(system.unwrapped, "control_period_ms", DEFAULT_CONTROL_PERIOD_MS)
+    try:
+        arguments = spec.channel_arguments(period)
+    except (ValueError, OSError):
+        system.close()
+        raise
+    channel = RandomDelay(system, **arguments, seed=seed)
     env: gym.Env[Any, Any]
     if method == "sac":
         env = channel

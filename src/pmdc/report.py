@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from pmdc.blocks import mark
-from pmdc.delays import get_preset
+from pmdc.delays import parse_delay
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.evaluation import Evaluation
 from pmdc.rundir import (
     CONFIG,
@@ -134,7 +135,8 @@ class Run:
         what the policy chose.
         """
         rewards = Evaluation.load(self.directory / EVALUATION).rewards
-        return rewards[:, get_preset(self.delay).action_delay :].ravel()
+        alpha = parse_delay(self.delay).action_steps(DEFAULT_CONTROL_PERIOD_MS)
+        return rewards[:, alpha:].ravel()
 
     @property
     def final_episode_reward(self) -> float:

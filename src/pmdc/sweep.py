@@ -297,6 +297,8 @@ def run_sweep(
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     if workers is not None:
         check_integer("workers", workers, minimum=1)
+    if seeds is not None:
+        check_integer("seeds", seeds, minimum=1, maximum=MAX_SEEDS)
     if address is not None and backend != "ray":
         raise ValueError(f"address is for the ray backend only, got backend {backend!r}")
     if backend == "ray":

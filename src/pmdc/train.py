@@ -38,8 +38,9 @@ import numpy as np
 import torch
 
 import pmdc
-from pmdc.delays import PRESETS
+from pmdc.delays import parse_delay
 from pmdc.dynamics import EnsembleDivergence, EnsembleDynamics
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.evaluation import episode_seed, evaluate
 from pmdc.make import METHODS, make_env
 from pmdc.parallel import EnvProcess, check_can_start, on_env
@@ -81,7 +82,7 @@ class RunConfig:
 
     Attributes:
         method: one of :data:`pmdc.make.METHODS`.
-        delay: a delay preset (``pmdc delays`` lists them).
+        delay: a delay specification (:mod:`pmdc.delays.spec`), kept in its canonical text.
         steps: agent steps to train for (at least; the last episode is finished).
         seed: the one seed every random stream of the run derives from.
         env_id: the local-remote system.
@@ -105,12 +106,7 @@ class RunConfig:
     parallel_env: bool = False
 
     def __post_init__(self) -> None:
-        choices = {
-            "method": METHODS,
-            "delay": tuple(PRESETS),
-            "env_id": pmdc.ENV_IDS,
-            "preset": tuple(SAC_PRESETS),
-        }
+        choices = {"method": METHODS, "env_id": pmdc.ENV_IDS, "preset": tuple(SAC_PRESETS)}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(
@@ -119,6 +115,10 @@ class RunConfig:
         for name in ("steps", "checkpoint_every", "eval_episodes"):
             check_integer(name, getattr(self, name), minimum=1)
         check_seed("seed", self.seed)
+        # Stored in its canonical text; checked at the system's period before any work.
+        spec = parse_delay(self.delay)
+        spec.distributions(DEFAULT_CONTROL_PERIOD_MS)
+        object.__setattr__(self, "delay", spec.text)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
 

@@ -10,7 +10,8 @@ from pmdc.delays.distributions import (
     TraceDelay,
     UniformDelay,
 )
-from pmdc.delays.presets import PRESETS, DelayPreset, get_preset
+from pmdc.delays.presets import PRESETS, DelayPreset, describe_preset, get_preset
+from pmdc.delays.spec import DelaySpec, parse_delay
 from pmdc.delays.views import (
     ActionHistoryObservation,
     DelayAgeObservation,
@@ -28,12 +29,15 @@ __all__ = [
     "DelayAgeObservation",
     "DelayDistribution",
     "DelayPreset",
+    "DelaySpec",
     "EmpiricalDelay",
     "RandomDelay",
     "TraceDelay",
     "UniformDelay",
     "augmented_view",
     "augmented_view_without_ages",
+    "describe_preset",
     "get_preset",
+    "parse_delay",
     "stochastic_view",
 ]

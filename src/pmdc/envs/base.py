@@ -21,6 +21,8 @@ from pmdc.validation import check_integer
 
 #: Both simulations integrate in steps of this length; a control period must be a multiple.
 PHYSICS_STEP_MS = 2
+#: The control period of both systems unless told otherwise: FetchPush's native 20 substeps.
+DEFAULT_CONTROL_PERIOD_MS = 40
 #: The longest control period: a second per step is already far slower than any arm is steered.
 MAX_CONTROL_PERIOD_MS = 1000
 

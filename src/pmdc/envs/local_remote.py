@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from pmdc.envs.base import PHYSICS_STEP_MS, LocalRemoteEnv, substeps_for
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, PHYSICS_STEP_MS, LocalRemoteEnv, substeps_for
 from pmdc.envs.operators import LocalObservation, ScriptedPushOperator, resolve_operator
 from pmdc.envs.pd import GainBounds
 
@@ -103,7 +103,7 @@ class LocalRemotePushEnv(LocalRemoteEnv):
         gain_bounds: GainBounds | None = None,
         operator_link_delay: int = 0,
         local_velocity: bool = True,
-        control_period_ms: float = 40,
+        control_period_ms: float = DEFAULT_CONTROL_PERIOD_MS,
         episode_steps: int = 50,
         render_mode: str | None = None,
         width: int = 480,

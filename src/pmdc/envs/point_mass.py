@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from pmdc.envs.base import PHYSICS_STEP_MS, LocalRemoteEnv
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, PHYSICS_STEP_MS, LocalRemoteEnv
 from pmdc.envs.operators import LocalObservation, PathOperator, resolve_operator
 from pmdc.envs.pd import FETCH_DISPLACEMENT_PER_ACTION, GainBounds
 
@@ -131,7 +131,7 @@ class LocalRemotePointMassEnv(LocalRemoteEnv):
         gain_bounds: GainBounds | None = None,
         operator_link_delay: int = 0,
         local_velocity: bool = True,
-        control_period_ms: float = 40,
+        control_period_ms: float = DEFAULT_CONTROL_PERIOD_MS,
         episode_steps: int = 50,
         dynamics: PointMassDynamics | None = None,
         render_mode: str | None = None,
