@@ -176,6 +176,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--eval-episodes", type=int, default=10, help="(default: 10)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out")
     train.add_argument(
+        "--set",
+        nargs="+",
+        action="extend",
+        metavar="KEY=VALUE",
+        help="override any setting: run.*, env.* (the system), sac.*, pmdc.* and "
+        "pmdc.dynamics.* (the ensemble), e.g. sac.learning_starts=1000 "
+        "env.control_period_ms=20 pmdc.train_every=10; an unknown key lists the valid ones",
+    )
+    train.add_argument(
         "--parallel-env",
         action="store_true",
         help="step the environment in a second process while SAC updates (uses two cores)",
@@ -266,9 +275,12 @@ def _delays(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
+    overrides = args.set or []
+    if any(item.partition("=")[0].strip() == "run.delay" for item in overrides):
+        raise ValueError("--set run.delay: give the delay with --delay and its flags")
     config = RunConfig(
         method=args.method,
-        delay=_delay_spec(args).text,
+        delay="none",  # set last, once the overrides have set the control period it is read at
         steps=args.steps,
         seed=args.seed,
         env_id=args.env,
@@ -276,7 +288,7 @@ def _train(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         eval_episodes=args.eval_episodes,
         parallel_env=args.parallel_env,
-    )
+    ).overridden([*overrides, f"run.delay={_delay_spec(args).text}"])
     if args.resume and not (Path(args.out) / CHECKPOINT).is_file():
         print(f"pmdc train: no checkpoint in {args.out}; starting from step 0", file=sys.stderr)
     try:

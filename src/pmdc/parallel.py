@@ -120,7 +120,7 @@ class EnvProcess:
     Errors raised in the environment are raised again here.
 
     Args:
-        env_id, delay, method, seed, pmdc_kwargs: as :func:`pmdc.make_env`.
+        env_id, delay, method, seed, pmdc_kwargs, env_kwargs: as :func:`pmdc.make_env`.
 
     Raises:
         ValueError: in a daemonic process (a ``pmdc reproduce`` worker), which cannot start one.
@@ -142,6 +142,7 @@ class EnvProcess:
         method: str = "sac",
         seed: int | None = None,
         pmdc_kwargs: dict[str, Any] | None = None,
+        **env_kwargs: Any,
     ) -> None:
         check_can_start()
         make_kwargs = {
@@ -150,6 +151,7 @@ class EnvProcess:
             "method": method,
             "seed": seed,
             "pmdc_kwargs": pmdc_kwargs,
+            **env_kwargs,
         }
         context = multiprocessing.get_context("spawn")
         self._connection, child = context.Pipe()

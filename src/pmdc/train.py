@@ -29,8 +29,8 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,7 @@ import torch
 import pmdc
 from pmdc.delays import parse_delay
 from pmdc.dynamics import EnsembleDivergence, EnsembleDynamics
-from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
+from pmdc.envs.base import substeps_for
 from pmdc.evaluation import episode_seed, evaluate
 from pmdc.make import METHODS, make_env
 from pmdc.parallel import EnvProcess, check_can_start, on_env
@@ -60,6 +60,7 @@ from pmdc.rundir import (
     remove_temporaries,
 )
 from pmdc.sac import SAC, SAC_PRESETS, SACConfig
+from pmdc.settings import PMDCConfig, SystemConfig, override, parse_assignment, setting_keys
 from pmdc.validation import check_integer, check_seed
 
 #: Settings a resumed run may change: they do not alter what is learnt.
@@ -93,6 +94,11 @@ class RunConfig:
             second process while SAC updates (:class:`pmdc.parallel.EnvProcess`): it uses two
             cores, and each update samples the replay before the step it overlaps has been
             stored, so a transition is first drawn one update later than otherwise.
+        env: the system's keyword arguments.
+        sac: SAC's hyper-parameters; ``preset``'s unless given.
+        pmdc: the PMDC wrapper's and its ensemble's settings (PMDC methods only).
+
+    :meth:`overridden` applies ``--set`` overrides (:mod:`pmdc.settings`).
     """
 
     method: str = "pmdc"
@@ -104,6 +110,9 @@ class RunConfig:
     checkpoint_every: int = 10_000
     eval_episodes: int = 10
     parallel_env: bool = False
+    env: SystemConfig = field(default_factory=SystemConfig)
+    sac: SACConfig = None  # type: ignore[assignment]  # preset's, resolved in __post_init__
+    pmdc: PMDCConfig = field(default_factory=PMDCConfig)
 
     def __post_init__(self) -> None:
         choices = {"method": METHODS, "env_id": pmdc.ENV_IDS, "preset": tuple(SAC_PRESETS)}
@@ -116,20 +125,45 @@ class RunConfig:
             check_integer(name, getattr(self, name), minimum=1)
         check_seed("seed", self.seed)
         # Stored in its canonical text; checked at the system's period before any work.
+        substeps_for(self.env.control_period_ms)
         spec = parse_delay(self.delay)
-        spec.distributions(DEFAULT_CONTROL_PERIOD_MS)
+        spec.distributions(self.env.control_period_ms)
         object.__setattr__(self, "delay", spec.text)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
+        if self.sac is None:
+            object.__setattr__(self, "sac", SAC_PRESETS[self.preset])
 
-    @property
-    def sac(self) -> SACConfig:
-        """The SAC hyper-parameters of ``preset``."""
-        return SAC_PRESETS[self.preset]
+    def overridden(self, assignments: Sequence[str]) -> RunConfig:
+        """This configuration with ``key=value`` overrides applied, in order.
+
+        Keys are ``run.<field>`` for this class's own fields and ``env.``, ``sac.`` and
+        ``pmdc.`` paths into its sections (:mod:`pmdc.settings`).
+
+        Raises:
+            ValueError: for an unknown key (listing the valid ones) or a badly typed value.
+        """
+        own = [f.name for f in dataclasses.fields(self) if f.name not in ("env", "sac", "pmdc")]
+        valid = [f"run.{name}" for name in own] + [
+            key for key in setting_keys(self) if key.split(".")[0] in ("env", "sac", "pmdc")
+        ]
+        config = self
+        for assignment in assignments:
+            key, text = parse_assignment(assignment)
+            path = key.removeprefix("run.") if key.startswith("run.") else key
+            if (key.startswith("run.") and path not in own) or (
+                not key.startswith("run.") and key.split(".")[0] not in ("env", "sac", "pmdc")
+            ):
+                raise ValueError(f"unknown setting {key!r}; valid ones: {', '.join(valid)}")
+            if path == "preset":  # a new preset brings its own SAC settings
+                config = dataclasses.replace(config, preset=text, sac=None)  # type: ignore[arg-type]
+                continue
+            config = override(config, path, text, valid=valid, name=key)
+        return config
 
     def as_dict(self) -> dict[str, Any]:
         """The resolved configuration, as ``config.json`` stores it."""
-        return {**dataclasses.asdict(self), "sac": dataclasses.asdict(self.sac)}
+        return dataclasses.asdict(self)
 
 
 class _Progress:
@@ -161,9 +195,10 @@ def _prepare(config: RunConfig, out: Path, *, resume: bool, load: bool) -> dict[
             raise ValueError(
                 f"out {str(out)!r} already holds a run; pass resume=True (--resume) to continue it"
             )
-        current = json.loads(json.dumps(config.as_dict()))  # tuples as JSON lists
+        current = _flat(json.loads(json.dumps(config.as_dict())))  # tuples as JSON lists
         # A setting added since the run began has its default there.
-        defaults = json.loads(json.dumps(RunConfig().as_dict()))
+        defaults = _flat(json.loads(json.dumps(RunConfig().as_dict())))
+        saved = _flat(saved) if isinstance(saved, dict) else {}
         saved = {**{key: defaults[key] for key in current if key not in saved}, **saved}
         mismatched = {
             key: (saved[key], value)
@@ -182,6 +217,17 @@ def _prepare(config: RunConfig, out: Path, *, resume: bool, load: bool) -> dict[
     if load and resume and checkpoint_path.exists():
         return _load_checkpoint(checkpoint_path)
     return None
+
+
+def _flat(config: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested configuration as dotted keys: ``{"sac.tau": 0.005, ...}``."""
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        if isinstance(value, dict):
+            flat.update(_flat(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
 
 
 #: What every checkpoint holds.
@@ -295,7 +341,14 @@ def train(
         (out / CHECKPOINT).parent.mkdir(exist_ok=True)
 
         build = EnvProcess if config.parallel_env else make_env
-        env = build(config.env_id, delay=config.delay, method=config.method, seed=config.seed)
+        env = build(
+            config.env_id,
+            delay=config.delay,
+            method=config.method,
+            seed=config.seed,
+            pmdc_kwargs=config.pmdc.kwargs(),
+            **config.env.kwargs(),
+        )
         try:
             return _train(config, out, checkpoint, env, progress)
         finally:
