@@ -32,7 +32,7 @@ from pmdc.evaluation import Evaluation, evaluate
 from pmdc.make import make_env
 from pmdc.report import LABELS, collect
 from pmdc.rundir import CHECKPOINT, CONFIG, EVALUATION
-from pmdc.sac import SAC, SACConfig
+from pmdc.runs import load_run
 
 METHODS = ("pmdc", "pmdc-absp", "asac", "asac-no-age", "sac", "pd")
 
@@ -69,22 +69,10 @@ def _pd_evaluation(run: Path, config: dict) -> Evaluation:
 
 def _learned_evaluation(config: dict, checkpoints: Path) -> Evaluation:
     """The deterministic evaluation of a learned run's final checkpoint."""
-    checkpoint = torch.load(checkpoints / CHECKPOINT, weights_only=False)
-    env = make_env(
-        config["env_id"], delay=config["delay"], method=config["method"], seed=config["seed"]
-    )
+    run = load_run(checkpoints)
+    env = run.make_env()
     try:
-        agent = SAC(
-            env.observation_space.shape[0], env.action_space.shape[0],
-            SACConfig(**config["sac"]), seed=config["seed"],
-        )  # fmt: skip
-        agent.load_state_dict(checkpoint["agent"])
-        if checkpoint["dynamics"] is not None:
-            env.model.load_state_dict(checkpoint["dynamics"])
-        return evaluate(
-            env, lambda obs: agent.act(obs, deterministic=True), config["eval_episodes"],
-            config["seed"],
-        )  # fmt: skip
+        return evaluate(env, run.policy, config["eval_episodes"], config["seed"])
     finally:
         env.close()
 

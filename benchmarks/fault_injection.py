@@ -173,20 +173,37 @@ def main() -> None:
     if args.kills < 1:
         parser.error(f"--kills must be >= 1, got {args.kills}")
     work = Path(args.work or tempfile.mkdtemp(prefix="pmdc-faults-"))
-    reference, faulty = work / "reference", work / "faulty"
-    for folder in (reference, faulty):
-        if folder.exists():
-            parser.error(f"{folder} exists: give an empty --work")
+    reference = work / "reference"
+    if work.exists() and any(work.iterdir()):
+        parser.error(f"--work {work} is not empty: give an empty folder")
     start = time.perf_counter()
     subprocess.run(sweep_command(reference / "sweep"), check=True)
     subprocess.run(run_command(reference / "run", resume=False), check=True, capture_output=True)
     print(f"reference: {len(finished_runs(reference))} runs in {time.perf_counter() - start:.0f} s")
 
     rng = np.random.default_rng(args.seed)
-    frozen: dict[str, dict[str, object]] = {}
     cut_short: set[Path] = set()
+    kills, rounds = 0, 0
+    while kills < args.kills:  # rounds from empty directories until enough kills
+        rounds += 1
+        kills += kill_round(
+            work / f"faulty-{rounds}", reference, rng, args.kills - kills, cut_short
+        )
+    print(
+        f"{rounds} rounds: every run equal to the uninterrupted one, no process or temporary file "
+        f"left, no finished run changed ({time.perf_counter() - start:.0f} s)"
+    )
+    print(f"temporary files a SIGKILL cut short, all cleaned by the next holder: {len(cut_short)}")
+    print(f"kills survived: {kills} of {kills}")
+
+
+def kill_round(
+    faulty: Path, reference: Path, rng: np.random.Generator, most: int, cut_short: set[Path]
+) -> int:
+    """Kill the sweep and the run until both finish (or ``most`` kills); check; the kills."""
+    frozen: dict[str, dict[str, object]] = {}
     kills, sweep_done, run_done, first_run = 0, False, False, True
-    while kills < args.kills and not (sweep_done and run_done):
+    while kills < most and not (sweep_done and run_done):
         # About two kills of the sweep for every kill of the single run.
         if not sweep_done and (run_done or rng.random() < 2 / 3):
             if kill_cycle(sweep_command(faulty / "sweep"), faulty, rng, frozen, cut_short):
@@ -202,7 +219,9 @@ def main() -> None:
                 run_done = True
     # Finish whatever the kills left unfinished, then compare with the reference.
     subprocess.run(sweep_command(faulty / "sweep"), check=True)
-    subprocess.run(run_command(faulty / "run", resume=True), check=True, capture_output=True)
+    subprocess.run(
+        run_command(faulty / "run", resume=not first_run), check=True, capture_output=True
+    )
     if leftovers := sorted(faulty.rglob("*.tmp")):
         raise Violation(f"temporary files left at the end: {leftovers}")
     expected, got = finished_runs(reference), finished_runs(faulty)
@@ -211,12 +230,8 @@ def main() -> None:
     for name in expected:
         if fingerprint(expected[name]) != fingerprint(got[name]):
             raise Violation(f"{name} differs from the uninterrupted run")
-    print(
-        f"{len(expected)} runs equal to uninterrupted ones, no process or temporary file left, "
-        f"no finished run changed ({time.perf_counter() - start:.0f} s)"
-    )
-    print(f"temporary files a SIGKILL cut short, all cleaned by the next holder: {len(cut_short)}")
-    print(f"kills survived: {kills} of {kills}")
+    print(f"{faulty.name}: {kills} kills, {len(expected)} runs equal to uninterrupted ones")
+    return kills
 
 
 if __name__ == "__main__":

@@ -29,8 +29,8 @@ import torch
 import pmdc  # noqa: F401  (registers the environments)
 from pmdc.delays import RandomDelay, parse_delay
 from pmdc.predictors import ABSP, SBSP
-from pmdc.rundir import CHECKPOINT, CONFIG, is_finished
-from pmdc.sac import SAC, SACConfig
+from pmdc.rundir import CONFIG, is_finished
+from pmdc.runs import load_run
 from pmdc.wrappers import PredictiveDelayCorrection
 
 
@@ -60,17 +60,15 @@ def main() -> None:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     torch.set_num_threads(1)
 
-    checkpoint = torch.load(args.run / CHECKPOINT, weights_only=False)
+    run = load_run(args.run)
     preset = parse_delay(config["delay"])
     truth = TrueStates(gym.make(config["env_id"]))
     channel = RandomDelay(truth, **preset.channel_arguments(truth.unwrapped.control_period_ms))
     driving = "sbsp" if config["method"] == "pmdc" else "absp"
     env = PredictiveDelayCorrection(channel, driving, learn=False, seed=0)
-    env.model.load_state_dict(checkpoint["dynamics"])
+    env.model.load_state_dict(run.dynamics)
     state_dim, alpha = channel.observation_space.shape[0], env.alpha
-    obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    agent = SAC(obs_dim, action_dim, SACConfig(**config["sac"]), seed=0)
-    agent.load_state_dict(checkpoint["agent"])
+    agent = run.agent
     shadow_kind = ABSP if driving == "sbsp" else SBSP
     names = {driving: driving.upper(), "shadow": shadow_kind.__name__, "hold": "holding"}
 

@@ -25,4 +25,13 @@ gym.register(
 
 from pmdc.make import METHODS, make_env  # noqa: E402  (after registration)
 
-__all__ = ["ENV_IDS", "METHODS", "__version__", "make_env"]
+__all__ = ["ENV_IDS", "METHODS", "__version__", "load_run", "make_env"]
+
+
+def __getattr__(name: str) -> object:
+    """``pmdc.load_run``, imported on first use: ``import pmdc`` does not load PyTorch."""
+    if name == "load_run":
+        from pmdc.runs import load_run
+
+        return load_run
+    raise AttributeError(f"module 'pmdc' has no attribute {name!r}")

@@ -12,7 +12,7 @@ import dataclasses
 import json
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -74,21 +74,31 @@ def _make_env(
     return env, system
 
 
-def _run_episodes(
-    env: gym.Env[Any, Any], system: LocalRemoteEnv, kp: float, kd: float, episodes: int, seed: int
+def run_episodes(
+    env: gym.Env[Any, Any],
+    policy: Callable[[np.ndarray], np.ndarray],
+    episodes: int,
+    seed: int,
 ) -> TrackingResult:
-    action = system.gain_bounds.action_from_gains(kp, kd)
-    errors, successes = [], []
+    """Run ``policy`` for ``episodes`` episodes (reset seeds ``seed, seed + 1, ...``).
+
+    Measured at the environment, whatever the policy sees: the per-step tracking error, the
+    operator's success at each episode's last step, and the gains the remote PD applied (their
+    means over all steps, the fixed gains for a fixed-gain policy).
+    """
+    errors, successes, gains = [], [], []
     for episode in range(episodes):
-        env.reset(seed=seed + episode)
+        observation, _ = env.reset(seed=seed + episode)
         done, last = False, dict[str, Any]()
         while not done:
-            _, _, terminated, truncated, info = env.step(action)
+            observation, _, terminated, truncated, info = env.step(policy(observation))
             done = terminated or truncated
             if "environment_info" in info:  # the channel's view of the environment's own step
                 last = info["environment_info"]
                 errors.append(last["tracking_error"])
+                gains.append((last["kp"], last["kd"]))
         successes.append(last["operator_success"])
+    kp, kd = np.mean(gains, axis=0)
     return TrackingResult(
         kp=float(kp),
         kd=float(kd),
@@ -97,6 +107,15 @@ def _run_episodes(
         std_error=float(np.std(errors)),
         operator_success=float(np.mean(successes)),
     )
+
+
+def _run_episodes(
+    env: gym.Env[Any, Any], system: LocalRemoteEnv, kp: float, kd: float, episodes: int, seed: int
+) -> TrackingResult:
+    action = system.gain_bounds.action_from_gains(kp, kd)
+    result = run_episodes(env, lambda _: action, episodes, seed)
+    # The gains as asked for (the channel's initial action applies before they arrive).
+    return dataclasses.replace(result, kp=float(kp), kd=float(kd))
 
 
 def evaluate_fixed_gains(

@@ -15,19 +15,22 @@ from pmdc.baseline import (
     KP_GRID,
     TrackingResult,
     evaluate_fixed_gains,
+    run_episodes,
     tune_fixed_gains,
 )
 from pmdc.blocks import blocks, copy_blocks
 from pmdc.delays import PRESETS, DelaySpec, describe_preset, parse_delay
 from pmdc.dynamics import EnsembleDivergence
-from pmdc.envs.base import substeps_for
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, substeps_for
 from pmdc.make import METHODS
 from pmdc.report import BLOCKS as REPORT_BLOCKS
 from pmdc.report import write_report
 from pmdc.rundir import CHECKPOINT, atomic_write_text
+from pmdc.runs import load_run
 from pmdc.sac import SAC_PRESETS
 from pmdc.sweep import BACKENDS, ERROR_FILE, GRIDS, Outcome, run_sweep
 from pmdc.train import RunConfig, train
+from pmdc.validation import check_integer, check_seed
 
 #: Held-out seeds for the evaluation after tuning start here, away from the tuning seeds.
 HELD_OUT_SEED = 10_000
@@ -42,7 +45,7 @@ def _float_list(text: str) -> list[float]:
         ) from None
 
 
-def _add_delay_arguments(parser: argparse.ArgumentParser, default: str) -> None:
+def _add_delay_arguments(parser: argparse.ArgumentParser, default: str | None) -> None:
     """``--delay SPEC`` and the flags that change one setting of it (:mod:`pmdc.delays.spec`)."""
     group = parser.add_argument_group(
         "delay", "a delay specification; the other flags change one setting of --delay"
@@ -51,7 +54,7 @@ def _add_delay_arguments(parser: argparse.ArgumentParser, default: str) -> None:
         "--delay",
         default=default,
         help="a preset (`pmdc delays` lists them) or settings such as 'action=24 "
-        "observation=1-5 observation_loss=0.05' (default: %(default)s)",
+        "observation=1-5 observation_loss=0.05' (default: %(default)s; for --run, its own)",
     )
     group.add_argument(
         "--action-delay", help="24 (steps), 320ms, a range 1-5 or 40ms-200ms, wifi, trace:F.csv"
@@ -61,9 +64,9 @@ def _add_delay_arguments(parser: argparse.ArgumentParser, default: str) -> None:
     group.add_argument("--observation-loss", help="the same, for observation packets")
 
 
-def _delay_spec(args: argparse.Namespace) -> DelaySpec:
-    """``--delay`` with the single-setting flags applied: one :class:`DelaySpec`."""
-    spec = parse_delay(args.delay, "--delay")
+def _delay_spec(args: argparse.Namespace, default: str = "none") -> DelaySpec:
+    """``--delay`` (or ``default``) with the single-setting flags applied: one spec."""
+    spec = parse_delay(default if args.delay is None else args.delay, "--delay")
     changes: dict[str, Any] = {}
     for flag, key in (
         ("action_delay", "action"),
@@ -94,12 +97,13 @@ def _delay_line(spec: DelaySpec, control_period_ms: float) -> str:
     return f"{spec.text}: {spec.describe(control_period_ms)}"
 
 
+def _period(args: argparse.Namespace) -> float:
+    return DEFAULT_CONTROL_PERIOD_MS if args.control_period_ms is None else args.control_period_ms
+
+
 def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The settings every evaluation of a command shares: delay and environment."""
-    return {
-        "delay": _delay_spec(args).text,
-        "env_kwargs": {"control_period_ms": args.control_period_ms},
-    }
+    return {"delay": _delay_spec(args).text, "env_kwargs": {"control_period_ms": _period(args)}}
 
 
 def _describe(result: TrackingResult) -> str:
@@ -120,11 +124,11 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--control-period-ms",
         type=float,
-        default=40.0,
-        help="control period, a multiple of 2 ms (default: %(default)s)",
+        default=None,
+        help="control period, a multiple of 2 ms (default: 40; for --run, its own)",
     )
     parser.add_argument("--seed", type=int, default=0, help="first episode seed")
-    _add_delay_arguments(parser, default="none")
+    _add_delay_arguments(parser, default=None)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,11 +138,15 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     evaluate = commands.add_parser(
-        "eval", help="evaluate a fixed-gain PD controller (mean ± std tracking error, m)"
+        "eval",
+        help="evaluate a fixed-gain PD controller or a trained run (mean ± std tracking error, m)",
     )
     _add_env_arguments(evaluate)
-    evaluate.add_argument("--kp", type=float, required=True, help="proportional gain")
-    evaluate.add_argument("--kd", type=float, required=True, help="derivative gain")
+    evaluate.add_argument("--kp", type=float, help="proportional gain (with --kd)")
+    evaluate.add_argument("--kd", type=float, help="derivative gain (with --kp)")
+    evaluate.add_argument(
+        "--run", help="a trained run directory: its policy, under its delay or the one given"
+    )
     evaluate.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
 
     delays = commands.add_parser(
@@ -384,11 +392,40 @@ def _update_target(path: str) -> str:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    if args.run is not None:
+        return _eval_run(args)
+    if args.kp is None or args.kd is None:
+        raise ValueError("eval needs --kp and --kd (a fixed-gain PD) or --run DIR (a policy)")
     result = evaluate_fixed_gains(
         args.env, args.kp, args.kd, episodes=args.episodes, seed=args.seed, **_run_settings(args)
     )
-    print(_delay_line(_delay_spec(args), args.control_period_ms))
+    print(_delay_line(_delay_spec(args), _period(args)))
     print(_describe(result))
+    return 0
+
+
+def _eval_run(args: argparse.Namespace) -> int:
+    """``pmdc eval --run DIR``: the trained policy, on the PD's episodes, same metrics."""
+    if args.kp is not None or args.kd is not None:
+        raise ValueError("eval takes --kp/--kd or --run, not both")
+    check_integer("--episodes", args.episodes, minimum=1)
+    check_seed("--seed", args.seed)
+    run = load_run(args.run)
+    spec = _delay_spec(args, default=run.config.delay)
+    overrides = {} if args.control_period_ms is None else {"control_period_ms": _period(args)}
+    env = run.make_env(delay=spec, **overrides)
+    try:
+        result = run_episodes(env, run.policy, args.episodes, args.seed)
+    finally:
+        env.close()
+    period = overrides.get("control_period_ms", run.config.env.control_period_ms)
+    print(_delay_line(spec, period))
+    print(
+        f"{run.config.method} trained under {run.config.delay} ({args.run}): tracking error "
+        f"{result.mean_error:.4f} ± {result.std_error:.4f} m per step over {result.episodes} "
+        f"episodes (operator success {result.operator_success:.0%}); mean applied gains "
+        f"Kp={result.kp:.1f} Kd={result.kd:.2f}"
+    )
     return 0
 
 
@@ -403,7 +440,7 @@ def _tune_pd(args: argparse.Namespace) -> int:
         seed=args.seed,
         **_run_settings(args),
     )
-    print(_delay_line(_delay_spec(args), args.control_period_ms))
+    print(_delay_line(_delay_spec(args), _period(args)))
     print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
     for result in results[:5]:
         print("  " + _describe(result))

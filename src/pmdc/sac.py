@@ -203,7 +203,7 @@ class SAC:
 
     def __init__(self, obs_dim: int, action_dim: int, config: SACConfig, seed: int = 0) -> None:
         self.config = config
-        self.action_dim = action_dim
+        self.obs_dim, self.action_dim = obs_dim, action_dim
         torch.manual_seed(seed)  # nn.Linear initialisation draws from the global generator
         self.generator = torch.Generator().manual_seed(seed)
         self.actor = Actor(obs_dim, action_dim, config.hidden)
