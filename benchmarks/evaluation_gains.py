@@ -28,6 +28,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from pmdc.delays import parse_delay
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.evaluation import Evaluation, evaluate
 from pmdc.make import make_env
 from pmdc.report import LABELS, collect
@@ -46,7 +48,8 @@ def reevaluate(run: Path, checkpoints: Path, record: bool) -> tuple[bool, np.nda
     else:
         evaluation = _learned_evaluation(config, checkpoints)
     stored = Evaluation.load(run / EVALUATION)
-    gains = evaluation.policy_gains(config["delay"])
+    period = config.get("env", {}).get("control_period_ms", DEFAULT_CONTROL_PERIOD_MS)
+    gains = evaluation.policy_gains(parse_delay(config["delay"]).action_steps(period))
     assert gains is not None
     same = bool(np.array_equal(evaluation.rewards, stored.rewards))
     if same and record and stored.gains is None:

@@ -13,7 +13,7 @@ import json
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ import numpy as np
 
 import pmdc
 from pmdc.delays import parse_delay
-from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, LocalRemoteEnv
+from pmdc.envs.base import LocalRemoteEnv
 from pmdc.evaluation import evaluate
 from pmdc.make import make_env
 from pmdc.rundir import (
@@ -35,6 +35,7 @@ from pmdc.rundir import (
     read_json,
     remove_temporaries,
 )
+from pmdc.settings import SystemConfig
 from pmdc.validation import check_integer, check_seed
 
 #: The default tuning grid: Kp 5, 10, ..., 60 and Kd 0, 1.25, ..., 5 (inside the default bounds).
@@ -193,6 +194,7 @@ class FixedGainRunConfig:
         kd_grid: the Kd values tried.
         tuning_episodes: episodes per grid point.
         eval_episodes: held-out evaluation episodes.
+        env: the system's settings.
     """
 
     delay: str = "none"
@@ -202,10 +204,11 @@ class FixedGainRunConfig:
     kd_grid: tuple[float, ...] = KD_GRID
     tuning_episodes: int = 5
     eval_episodes: int = 10
+    env: SystemConfig = field(default_factory=SystemConfig)
 
     def __post_init__(self) -> None:
         spec = parse_delay(self.delay)
-        spec.distributions(DEFAULT_CONTROL_PERIOD_MS)
+        spec.distributions(self.env.control_period_ms)
         object.__setattr__(self, "delay", spec.text)
         if self.env_id not in pmdc.ENV_IDS:
             raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
@@ -214,8 +217,15 @@ class FixedGainRunConfig:
             check_integer(name, getattr(self, name), minimum=1)
 
     def as_dict(self) -> dict[str, Any]:
-        """The resolved configuration, as ``config.json`` stores it (``method`` is ``"pd"``)."""
-        return {"method": "pd", **dataclasses.asdict(self)}
+        """The resolved configuration, as ``config.json`` stores it (``method`` is ``"pd"``).
+
+        The system's settings appear only where they differ from the defaults, so the files of
+        runs made before they could be set still describe their runs.
+        """
+        saved = {"method": "pd", **dataclasses.asdict(self)}
+        if not self.env.kwargs():
+            del saved["env"]
+        return saved
 
 
 def run_fixed_gains(config: FixedGainRunConfig, out: str | os.PathLike[str]) -> dict[str, Any]:
@@ -249,8 +259,9 @@ def _tune_and_evaluate(config: FixedGainRunConfig, out: Path, wanted: Any) -> di
         episodes=config.tuning_episodes,
         seed=config.seed * config.tuning_episodes,  # disjoint tuning episodes for each seed
         delay=config.delay,
+        env_kwargs=config.env.kwargs(),
     )[0]
-    env, system = _make_env(config.env_id, config.delay, None)
+    env, system = _make_env(config.env_id, config.delay, config.env.kwargs())
     action = system.gain_bounds.action_from_gains(best.kp, best.kd)
     try:
         evaluation = evaluate(env, lambda _: action, config.eval_episodes, config.seed)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,13 +21,14 @@ from pmdc.blocks import blocks, copy_blocks
 from pmdc.delays import PRESETS, DelaySpec, describe_preset, parse_delay
 from pmdc.dynamics import EnsembleDivergence
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, substeps_for
+from pmdc.grids import GRIDS, Grid, load_grid
 from pmdc.make import METHODS
 from pmdc.report import BLOCKS as REPORT_BLOCKS
 from pmdc.report import write_report
 from pmdc.rundir import CHECKPOINT, atomic_write_text
 from pmdc.runs import load_run
 from pmdc.sac import SAC_PRESETS
-from pmdc.sweep import BACKENDS, ERROR_FILE, GRIDS, Outcome, run_sweep
+from pmdc.sweep import BACKENDS, ERROR_FILE, Outcome, run_sweep
 from pmdc.train import RunConfig, train
 from pmdc.validation import check_integer, check_seed
 
@@ -207,7 +207,11 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce = commands.add_parser(
         "reproduce", help="run the paper's experiments (a grid of runs), resumable"
     )
-    reproduce.add_argument("--grid", required=True, choices=list(GRIDS), help="what to run")
+    reproduce.add_argument(
+        "--grid",
+        required=True,
+        help=f"what to run: a shipped grid ({', '.join(GRIDS)}) or a grid file (.toml)",
+    )
     reproduce.add_argument("--out", required=True, help="sweep directory (rerun to continue)")
     reproduce.add_argument(
         "--seeds", type=int, default=None, help="seeds 0..N-1 (default: the grid's: paper 5)"
@@ -319,7 +323,9 @@ def _reproduce(args: argparse.Namespace) -> int:
         for key, value in (("env_id", args.env), ("steps", args.steps))
         if value is not None
     }
-    grid = dataclasses.replace(GRIDS[args.grid], **overrides)
+    grid = load_grid(args.grid)
+    if overrides:
+        grid = Grid.from_dict({**grid.as_dict(), **overrides}, "the --env and --steps overrides")
 
     def progress(outcome: Outcome) -> None:
         detail = f" in {outcome.seconds:.0f} s" if outcome.status == "done" else ""

@@ -16,8 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from pmdc.delays import parse_delay
-from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.rundir import atomic_path
 
 #: Evaluation episodes draw their seeds from ``seed + EVALUATION_SEED_OFFSET``, away from training.
@@ -82,18 +80,14 @@ class Evaluation:
                 gains=arrays["gains"] if "gains" in arrays.files else None,
             )
 
-    def policy_gains(
-        self, delay: str, control_period_ms: float = DEFAULT_CONTROL_PERIOD_MS
-    ) -> np.ndarray | None:
+    def policy_gains(self, alpha: int) -> np.ndarray | None:
         """The ``(Kp, Kd)`` the policy chose, ``(steps, 2)`` over all episodes; None unrecorded.
 
-        Each episode's first alpha steps (the smallest action delay of the specification
-        ``delay``) are left out: the channel's initial action applies there, before the first
-        chosen gains can arrive.
+        Each episode's first ``alpha`` steps (the smallest action delay) are left out: the
+        channel's initial action applies there, before the first chosen gains can arrive.
         """
         if self.gains is None:
             return None
-        alpha = parse_delay(delay).action_steps(control_period_ms)
         return self.gains[:, alpha:].reshape(-1, 2)
 
     def best_episode(self) -> int:

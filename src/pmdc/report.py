@@ -32,9 +32,8 @@ from typing import Any
 import numpy as np
 
 from pmdc.blocks import mark
-from pmdc.delays import parse_delay
-from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.evaluation import Evaluation
+from pmdc.grids import Grid
 from pmdc.rundir import (
     CONFIG,
     EVALUATION,
@@ -44,7 +43,7 @@ from pmdc.rundir import (
     atomic_write_text,
     read_json,
 )
-from pmdc.sweep import ERROR_FILE, Grid, load_sweep
+from pmdc.sweep import ERROR_FILE, load_sweep
 from pmdc.train import METRIC_COLUMNS
 
 REPORT_FILE = "REPORT.md"
@@ -125,6 +124,7 @@ class Run:
     summary: dict[str, Any] = field(default_factory=dict)
     metrics: list[dict[str, str]] = field(default_factory=list)
     problem: str = ""  # what is wrong with a damaged run's files
+    alpha: int = 0  # the delay's smallest action delay, in steps
 
     @cached_property
     def policy_rewards(self) -> np.ndarray:
@@ -135,8 +135,7 @@ class Run:
         what the policy chose.
         """
         rewards = Evaluation.load(self.directory / EVALUATION).rewards
-        alpha = parse_delay(self.delay).action_steps(DEFAULT_CONTROL_PERIOD_MS)
-        return rewards[:, alpha:].ravel()
+        return rewards[:, self.alpha :].ravel()
 
     @property
     def final_episode_reward(self) -> float:
@@ -215,6 +214,8 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
             "`pmdc reproduce` makes one"
         )
     grid, seeds = load_sweep(directory)
+    period = grid.system().control_period_ms
+    alphas = {delay: grid.spec(delay).action_steps(period) for delay in grid.columns}
     runs = []
     for job in grid.jobs(seeds):
         method, delay, seed = job.name.split("/")
@@ -239,6 +240,7 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
                 summary=read_json(run / SUMMARY) if status == "finished" else {},
                 metrics=_read_metrics(run / METRICS),
                 problem=problem,
+                alpha=alphas[delay],
             )
         )
     return grid, seeds, runs
@@ -362,11 +364,11 @@ def same_seed_wins(x: dict[int, float], y: dict[int, float]) -> tuple[int, int]:
 
 def table_comparisons(grid: Grid, cells: _Cells, statistic: str = "evaluation") -> list[str]:
     """P(X > Y), its p-value and the same-seed wins for each pair of :data:`COMPARISONS`."""
-    labels = _labels(grid.delays)
+    labels = _labels(grid, grid.delays)
     present = set(_row_methods(grid))
     rows = []
     for better, worse in (pair for pair in COMPARISONS if set(pair) <= present):
-        row = [f"{LABELS[better]} > {LABELS[worse]}"]
+        row = [f"{_method(grid, better)} > {_method(grid, worse)}"]
         for delay in grid.delays:
             x = rewards_by_seed(cells.get(better, delay), statistic)
             y = rewards_by_seed(cells.get(worse, delay), statistic)
@@ -381,9 +383,17 @@ def table_comparisons(grid: Grid, cells: _Cells, statistic: str = "evaluation") 
     return _table(["comparison", *labels], rows)
 
 
-def _labels(delays: Sequence[str]) -> list[str]:
-    """Column headings: the paper's delay labels."""
-    return [DELAY_LABELS.get(delay, delay) for delay in delays]
+def _labels(grid: Grid, delays: Sequence[str]) -> list[str]:
+    """Column headings: the grid's labels, else the paper's for its presets, else the names."""
+    return [_delay(grid, delay) for delay in delays]
+
+
+def _delay(grid: Grid, delay: str) -> str:
+    return grid.label(delay, DELAY_LABELS.get(delay, delay))
+
+
+def _method(grid: Grid, method: str) -> str:
+    return grid.label(method, LABELS.get(method, method))
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -405,13 +415,14 @@ def _wall_times(runs: Sequence[Run]) -> float:
 
 def table_i(grid: Grid, cells: _Cells) -> list[str]:
     """Wall time per 80k steps and the ratios between methods, beside the paper's; evaluations."""
-    labels = _labels(grid.delays)
+    labels = _labels(grid, grid.delays)
+    published = _is_paper(grid)
     header = [
         "method",
         *(f"{label}: ours" for label in labels),
-        *(f"{label}: paper" for label in labels),
+        *(f"{label}: paper" for label in labels if published),
     ]
-    methods = [m for m in ("pmdc-absp", "pmdc", "asac", "asac-no-age", "sac") if m in grid.methods]
+    methods = _ordered(grid, ("pmdc-absp", "pmdc", "asac", "asac-no-age", "sac"))
     wall: dict[tuple[str, str], float] = {}
     rows = []
     for method in methods:
@@ -428,7 +439,7 @@ def table_i(grid: Grid, cells: _Cells) -> list[str]:
                 if delay in PAPER_TABLE_I.get(method, {})
                 else "–"
             )
-        rows.append([LABELS[method], *ours, *paper])
+        rows.append([_method(grid, method), *ours, *(paper if published else [])])
     for top, bottom in (("pmdc", "sac"), ("pmdc-absp", "pmdc")):
         if top not in methods or bottom not in methods:
             continue
@@ -438,7 +449,8 @@ def table_i(grid: Grid, cells: _Cells) -> list[str]:
             ours.append(f"{wall[(top, delay)] / wall[(bottom, delay)]:.2f}" if known else "–")
             numerator, denominator = PAPER_TABLE_I[top].get(delay), PAPER_TABLE_I[bottom].get(delay)
             paper.append(f"{numerator / denominator:.2f}" if numerator and denominator else "–")
-        rows.append([f"ratio {LABELS[top]} / {LABELS[bottom]}", *ours, *paper])
+        ratio = f"ratio {_method(grid, top)} / {_method(grid, bottom)}"
+        rows.append([ratio, *ours, *(paper if published else [])])
     lines = _table(header, rows)
     evaluation_rows = []
     for method in (m for m in methods if m.startswith("pmdc")):
@@ -448,30 +460,41 @@ def table_i(grid: Grid, cells: _Cells) -> list[str]:
             per_episode = [
                 np.mean([float(row["model_evaluations"]) for row in run.metrics]) for run in runs
             ]
+            mean = f"{np.mean(per_episode):.0f}" if runs else "–"
             stated = PAPER_EVALUATIONS[method].get(delay, "–")
-            cell.append(f"{np.mean(per_episode):.0f} ({stated})" if runs else f"– ({stated})")
-        evaluation_rows.append([LABELS[method], *cell])
+            cell.append(f"{mean} ({stated})" if published else mean)
+        evaluation_rows.append([_method(grid, method), *cell])
     if evaluation_rows:
         lines += [
             "",
-            "Model evaluations per episode, ours (the paper's α + T and α·T in brackets). Ours "
-            "also count the reset's rollout and the steps until the episode's last observation "
-            "arrives:",
+            "Model evaluations per episode"
+            + (", ours (the paper's α + T and α·T in brackets). Ours" if published else ". They")
+            + " also count the reset's rollout and the steps until the episode's last "
+            "observation arrives:",
             "",
             *_table(["method", *labels], evaluation_rows),
         ]
     return lines
 
 
+def _is_paper(grid: Grid) -> bool:
+    """Whether the paper's published figures belong beside this grid's: the paper grid only."""
+    return grid.name == "paper"
+
+
+def _ordered(grid: Grid, order: Sequence[str]) -> list[str]:
+    """The grid's methods, those in ``order`` first and in its order, the others after."""
+    return [m for m in order if m in grid.methods] + [m for m in grid.methods if m not in order]
+
+
 def _row_methods(grid: Grid) -> list[str]:
-    order = ("pmdc", "pmdc-absp", "asac", "asac-no-age", "sac")
-    return [method for method in order if method in grid.methods] + (
+    return _ordered(grid, ("pmdc", "pmdc-absp", "asac", "asac-no-age", "sac")) + (
         ["pd"] if grid.pd_kp_grid else []
     )
 
 
 def _columns(grid: Grid) -> list[str]:
-    return list(grid.delays) + (["none"] if grid.delay_free_reference else [])
+    return list(grid.columns)
 
 
 def table_ii(
@@ -479,13 +502,13 @@ def table_ii(
 ) -> tuple[list[str], list[str]]:
     """Final performance: mean ± std as the paper reports it, and the IQM with its 95% CI."""
     columns = _columns(grid)
-    labels = _labels(columns)
+    labels = _labels(grid, columns)
     paper_rows, iqm_rows = [], []
     methods = _row_methods(grid)
     if statistic == "final-episode":  # a training episode: the PD row has none
         methods = [method for method in methods if method != "pd"]
     for method in methods:
-        paper_row, iqm_row = [LABELS[method]], [LABELS[method]]
+        paper_row, iqm_row = [_method(grid, method)], [_method(grid, method)]
         for delay in columns:
             runs = cells.get(method, delay)
             if not runs:
@@ -505,8 +528,10 @@ def table_ii(
 def table_ii_final_episode(grid: Grid, cells: _Cells) -> list[str]:
     """The paper's own statistic, the final training episode's reward, beside its Table II."""
     ours, _ = table_ii(grid, cells, "final-episode")
+    if not _is_paper(grid):
+        return ours
     published = [
-        [LABELS[method]] + [PAPER_TABLE_II[method].get(delay, "–") for delay in grid.delays]
+        [_method(grid, method)] + [PAPER_TABLE_II[method].get(delay, "–") for delay in grid.delays]
         for method in ("pmdc", "asac", "sac")
     ]
     return [
@@ -514,7 +539,7 @@ def table_ii_final_episode(grid: Grid, cells: _Cells) -> list[str]:
         "",
         "The paper's Table II, as published (the same statistic, over its 3 runs per cell):",
         "",
-        *_table(["method", *[DELAY_LABELS.get(d, d) for d in grid.delays]], published),
+        *_table(["method", *[_delay(grid, d) for d in grid.delays]], published),
     ]
 
 
@@ -539,22 +564,22 @@ def table_seeds(grid: Grid, cells: _Cells) -> list[str]:
     columns = _columns(grid)
     rows = []
     for method in _row_methods(grid):
-        row = [LABELS[method]]
+        row = [_method(grid, method)]
         for delay in columns:
             rewards = rewards_by_seed(cells.get(method, delay))
             formatted = {seed: f"{reward:.4f}" for seed, reward in rewards.items()}
             expected = (method, delay) in cells.finished
             row.append(_per_seed(cells, formatted) if expected else "–")
         rows.append(row)
-    return _table(["method", *_labels(columns)], rows)
+    return _table(["method", *_labels(grid, columns)], rows)
 
 
 def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
     """Per cell, each seed's count of failed training episodes, and the ensemble's peak variance."""
-    labels = _labels(grid.delays)
+    labels = _labels(grid, grid.delays)
     rows = []
     for method in (m for m in _row_methods(grid) if m != "pd"):
-        row = [LABELS[method]]
+        row = [_method(grid, method)]
         for delay in grid.delays:
             by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}
             cell = _per_seed(cells, {seed: str(failed) for seed, (failed, _) in by_seed.items()})
@@ -567,7 +592,7 @@ def table_failed_episodes(grid: Grid, cells: _Cells) -> list[str]:
 def _evaluation_gains(run: Run) -> np.ndarray | None:
     """The gains the run's policy chose in its evaluation (``Evaluation.policy_gains``)."""
     path = run.directory / EVALUATION
-    return Evaluation.load(path).policy_gains(run.delay) if path.is_file() else None
+    return Evaluation.load(path).policy_gains(run.alpha) if path.is_file() else None
 
 
 def table_gains(grid: Grid, cells: _Cells) -> list[str]:
@@ -578,7 +603,7 @@ def table_gains(grid: Grid, cells: _Cells) -> list[str]:
     columns = _columns(grid)
     rows, recorded = [], False
     for method in _row_methods(grid):
-        row = [LABELS[method]]
+        row = [_method(grid, method)]
         for delay in columns:
             found = [
                 g for run in cells.get(method, delay) if (g := _evaluation_gains(run)) is not None
@@ -593,7 +618,7 @@ def table_gains(grid: Grid, cells: _Cells) -> list[str]:
                 f"Kp {kp.mean():.1f} ± {kp.std():.1f}, Kd {kd.mean():.2f} ± {kd.std():.2f}{seeds}"
             )
         rows.append(row)
-    return _table(["method", *_labels(columns)], rows) if recorded else []
+    return _table(["method", *_labels(grid, columns)], rows) if recorded else []
 
 
 def _curve(run: Run, edges: np.ndarray) -> np.ndarray:
@@ -651,14 +676,14 @@ def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
         for column, delay in enumerate(grid.delays):
             axis = axes[row][column]
             letter = "abcdefghi"[row * len(grid.delays) + column] if len(grid.delays) == 3 else ""
-            axis.set_title(f"({letter}) {DELAY_LABELS.get(delay, delay)}" if letter else delay)
+            axis.set_title(f"({letter}) {_delay(grid, delay)}" if letter else delay)
             shown: list[np.ndarray] = []  # the mean curves, which the y-axis is fitted to
             for method in methods:
                 runs = [run for run in cells.get(method, delay) if run.metrics]
                 if not runs:
                     continue
                 mean, half = _mean_band(np.array([_curve(run, edges) for run in runs]))
-                label = f"{LABELS[method]} (n={len(runs)})"
+                label = f"{_method(grid, method)} (n={len(runs)})"
                 line = axis.plot(
                     centres, mean, marker="." if len(centres) < 20 else "", label=label
                 )[0]
@@ -670,7 +695,7 @@ def figure_training(grid: Grid, cells: _Cells, path: Path) -> bool:
             pd = cells.get("pd", delay)
             if row == 1 and pd:
                 level = pooled_reward(pd)[0]
-                axis.axhline(level, color="grey", linestyle="--", label=LABELS["pd"])
+                axis.axhline(level, color="grey", linestyle="--", label=_method(grid, "pd"))
                 shown.append(np.array([level]))
             if shown:
                 axis.set_ylim(*_fitted_limits(np.concatenate(shown)))
@@ -701,7 +726,7 @@ def figure_trajectories(grid: Grid, cells: _Cells, path: Path) -> bool:
     for column, method in enumerate(methods):
         axis = axes[0][column]
         runs = [run for run in cells.get(method, delay) if (run.directory / EVALUATION).is_file()]
-        axis.set_title(f"({'ghi'[column]}) {LABELS[method]}, {DELAY_LABELS.get(delay, delay)}")
+        axis.set_title(f"({'ghi'[column]}) {_method(grid, method)}, {_delay(grid, delay)}")
         if not runs:
             axis.text(0.5, 0.5, "no finished run", ha="center", transform=axis.transAxes)
             continue
@@ -774,7 +799,7 @@ def figure_variance(grid: Grid, cells: _Cells, path: Path) -> bool:
                 continue
             # Variances spread over decades: the mean and band are taken over their logarithms.
             mean, half = _mean_band(np.log10(np.array(curves)))
-            label = f"{'SBSP' if method == 'pmdc' else 'ABSP'} {DELAY_LABELS.get(delay, delay)}"
+            label = f"{'SBSP' if method == 'pmdc' else 'ABSP'} {_delay(grid, delay)}"
             axis.plot(
                 centres, 10**mean, style, color=f"C{colour}", label=f"{label} (n={len(curves)})"
             )
@@ -921,8 +946,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
                 "Their training wall time adds up to "
                 f"{sum(run.summary['wall_time'] for run in finished) / 3600:.2f} h of one core "
                 "each (runs share the machine's cores, one run per core).",
-                "",
-                _cost_against_paper(grid, cells),
+                *(["", _cost_against_paper(grid, cells)] if _is_paper(grid) else []),
             ],
         ),
         "",
@@ -995,7 +1019,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "The paper's Table II is the reward of each run's final training episode (its agent "
         "exploring, on a training seed), not a held-out evaluation. The same statistic here, "
         "measured at the environment (−mean tracking error of the run's last training episode), "
-        "mean ± std over seeds, beside the published one:",
+        "mean ± std over seeds" + (", beside the published one:" if _is_paper(grid) else ":"),
         "",
         *mark("table-ii-final-episode", table_ii_final_episode(grid, cells)),
         "",
@@ -1012,8 +1036,9 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "## Table I: wall time",
         "",
         "Training wall time per run, scaled to 80k steps (ours: the median over seeds on this "
-        "machine's CPU, one core per run; the paper: the mean of 3 runs on an RTX 3080), and "
-        "the ratios between methods. These are medians over runs that shared the cores "
+        "machine's CPU, one core per run"
+        + ("; the paper: the mean of 3 runs on an RTX 3080" if _is_paper(grid) else "")
+        + "), and the ratios between methods. These are medians over runs that shared the cores "
         "differently; `benchmarks/method_overhead.py` measures the methods side by side in "
         "one process, which is the ratio to quote:",
         "",

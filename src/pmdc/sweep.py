@@ -6,16 +6,11 @@ per job, named ``<method>/<delay>/seed-<s>``. Running a sweep again skips the fi
 at any moment loses at most each run's work since its last checkpoint. Every job runs in its own
 process with one intra-op thread.
 
-The ``paper`` grid is the paper's experiment (Tables I and II, Fig. 3): SAC, A-SAC, PMDC and
-PMDC-ABSP under the three delay presets for 80k steps, plus A-SAC without the delays in its
-state (the paper's form) and two reference rows the paper lacks, the grid-tuned fixed-gain PD
-under each preset and SAC without delay.
+What a sweep runs is a :class:`~pmdc.grids.Grid`, read from a TOML file (:mod:`pmdc.grids`).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -29,12 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import pmdc
-from pmdc.baseline import KD_GRID, KP_GRID, FixedGainRunConfig, run_fixed_gains
-from pmdc.delays import PRESETS
-from pmdc.make import METHODS
+from pmdc.baseline import run_fixed_gains
+from pmdc.grids import GRIDS as GRIDS  # re-exported: pmdc.sweep.GRIDS is public
+from pmdc.grids import MAX_SEEDS, Grid, Job
 from pmdc.rundir import LOCK, atomic_write_json, checked_directory, is_finished, read_json
-from pmdc.sac import SAC_PRESETS
 from pmdc.train import RunConfig
 from pmdc.validation import check_integer
 
@@ -42,126 +35,6 @@ SWEEP_FILE = "sweep.json"
 ERROR_FILE = "error.txt"
 BACKENDS = ("local", "ray")
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
-#: The most seeds a sweep may ask for (the paper ran 3, its grid here 5).
-MAX_SEEDS = 1_000
-
-
-@dataclass(frozen=True, kw_only=True)
-class Grid:
-    """What a sweep runs: every method under every delay, for each seed, plus reference rows.
-
-    Attributes:
-        name: how ``pmdc reproduce --grid`` calls it.
-        env_id: the local-remote system.
-        methods: the learned methods, each run under every delay.
-        delays: delay presets.
-        steps: agent steps per learned run.
-        preset: SAC hyper-parameters (``paper`` or ``quick``).
-        checkpoint_every: steps between a run's checkpoints.
-        eval_episodes: held-out evaluation episodes per run.
-        seeds: seeds ``0 .. seeds-1`` unless the caller asks for another number.
-        delay_free_reference: also train the first method without delay.
-        pd_kp_grid: the fixed-gain PD row's Kp values (no PD row when empty).
-        pd_kd_grid: its Kd values.
-        pd_tuning_episodes: its episodes per grid point.
-    """
-
-    name: str
-    env_id: str = "pmdc/LocalRemotePush-v0"
-    methods: tuple[str, ...] = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp")
-    delays: tuple[str, ...] = PAPER_DELAYS
-    steps: int = 80_000
-    preset: str = "paper"
-    checkpoint_every: int = 10_000
-    eval_episodes: int = 10
-    seeds: int = 5
-    delay_free_reference: bool = True
-    pd_kp_grid: tuple[float, ...] = KP_GRID
-    pd_kd_grid: tuple[float, ...] = KD_GRID
-    pd_tuning_episodes: int = 5
-
-    def __post_init__(self) -> None:
-        for name, values, allowed in (
-            ("methods", self.methods, METHODS),
-            ("delays", self.delays, tuple(PRESETS)),
-        ):
-            unknown = [value for value in values if value not in allowed]
-            if unknown or not values:
-                raise ValueError(
-                    f"{name} must be a non-empty subset of {list(allowed)}, got {unknown}"
-                )
-        if self.env_id not in pmdc.ENV_IDS:
-            raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
-        if self.preset not in SAC_PRESETS:
-            raise ValueError(f"preset must be one of {list(SAC_PRESETS)}, got {self.preset!r}")
-        for name in ("steps", "checkpoint_every", "eval_episodes", "pd_tuning_episodes"):
-            check_integer(name, getattr(self, name), minimum=1)
-        check_integer("seeds", self.seeds, minimum=1, maximum=MAX_SEEDS)
-
-    def jobs(self, seeds: int | None = None) -> list[Job]:
-        """Every run of the grid, seed by seed, so that an interrupted sweep has whole seeds."""
-        if seeds is not None:
-            check_integer("seeds", seeds, minimum=1, maximum=MAX_SEEDS)
-        seeds = self.seeds if seeds is None else seeds
-        jobs = []
-        for seed in range(seeds):
-            if self.pd_kp_grid:
-                for delay in self.delays:
-                    pd = FixedGainRunConfig(
-                        delay=delay,
-                        seed=seed,
-                        env_id=self.env_id,
-                        kp_grid=self.pd_kp_grid,
-                        kd_grid=self.pd_kd_grid,
-                        tuning_episodes=self.pd_tuning_episodes,
-                        eval_episodes=self.eval_episodes,
-                    )
-                    jobs.append(Job(f"pd/{delay}/seed-{seed}", pd))
-            cells = [(method, delay) for method in self.methods for delay in self.delays]
-            if self.delay_free_reference:
-                cells.append((self.methods[0], "none"))
-            for method, delay in cells:
-                config = RunConfig(
-                    method=method,
-                    delay=delay,
-                    steps=self.steps,
-                    seed=seed,
-                    env_id=self.env_id,
-                    preset=self.preset,
-                    checkpoint_every=self.checkpoint_every,
-                    eval_episodes=self.eval_episodes,
-                )
-                jobs.append(Job(f"{method}/{delay}/seed-{seed}", config))
-        return jobs
-
-    def as_dict(self) -> dict[str, Any]:
-        """The grid as ``sweep.json`` stores it."""
-        return json.loads(json.dumps(dataclasses.asdict(self)))  # tuples as JSON lists
-
-
-#: The named grids of ``pmdc reproduce``.
-GRIDS: dict[str, Grid] = {
-    "paper": Grid(name="paper"),
-    # Small enough for `make demo` (under 15 minutes on 2 cores): the same rows and columns.
-    "quick": Grid(
-        name="quick",
-        steps=3_000,
-        preset="quick",
-        checkpoint_every=1_000,
-        seeds=2,
-        pd_kp_grid=(20.0, 40.0, 60.0),
-        pd_kd_grid=(0.0, 2.5),
-        pd_tuning_episodes=3,
-    ),
-}
-
-
-@dataclass(frozen=True)
-class Job:
-    """One run of a sweep: its directory name under the sweep and its configuration."""
-
-    name: str
-    config: RunConfig | FixedGainRunConfig
 
 
 @dataclass(frozen=True)
@@ -218,9 +91,13 @@ def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
     record = out / SWEEP_FILE
     if record.exists():
         saved = _read_record(record)
-        if saved["grid"] != grid.as_dict():
+        # A grid setting added since the sweep began has its default there.
+        defaults = Grid(name=grid.name).as_dict()
+        recorded = {**{key: defaults[key] for key in defaults if key not in saved["grid"]}}
+        recorded.update(saved["grid"])
+        if recorded != grid.as_dict():
             changed = sorted(
-                key for key, value in grid.as_dict().items() if saved["grid"].get(key) != value
+                key for key, value in grid.as_dict().items() if recorded.get(key) != value
             )
             raise ValueError(
                 f"out {str(out)!r} holds a sweep of another grid "
@@ -255,14 +132,7 @@ def load_sweep(out: str | os.PathLike[str]) -> tuple[Grid, int]:
     """
     record = Path(out) / SWEEP_FILE
     saved = _read_record(record)
-    unknown = sorted(set(saved["grid"]) - {f.name for f in dataclasses.fields(Grid)})
-    if unknown:
-        raise ValueError(f"{str(record)!r} has fields no grid has: {', '.join(unknown)}")
-    fields: dict[str, Any] = {
-        key: tuple(value) if isinstance(value, list) else value
-        for key, value in saved["grid"].items()
-    }
-    return Grid(**fields), int(saved["seeds"])
+    return Grid.from_dict(saved["grid"], repr(str(record))), int(saved["seeds"])
 
 
 def run_sweep(
