@@ -18,12 +18,12 @@ from pmdc.evaluation import Evaluation
 from pmdc.report import (
     BLOCKS,
     Run,
-    _failed_episodes,
     collect,
     improvement_probability,
     same_seed_wins,
     write_report,
 )
+from pmdc.report.tables import _failed_episodes
 from pmdc.rundir import EVALUATION
 from pmdc.sweep import GRIDS, Grid, prepare, run_sweep
 
