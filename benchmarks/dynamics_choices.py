@@ -18,8 +18,8 @@ import numpy as np
 import torch
 
 import pmdc
-from pmdc.dynamics import DynamicsConfig, EnsembleDynamics
 from pmdc.envs.base import LocalRemoteEnv
+from pmdc.learning.dynamics import DynamicsConfig, EnsembleDynamics
 
 
 def transitions(env_id: str, episodes: int, seed: int) -> tuple[np.ndarray, ...]:

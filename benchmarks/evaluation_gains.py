@@ -30,11 +30,11 @@ import torch
 
 from pmdc.delays import parse_delay
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
-from pmdc.evaluation import Evaluation, evaluate
+from pmdc.experiments.evaluation import Evaluation, evaluate
+from pmdc.experiments.report import LABELS, collect
+from pmdc.experiments.rundir import CHECKPOINT, CONFIG, EVALUATION
+from pmdc.experiments.runs import load_run
 from pmdc.make import make_env
-from pmdc.report import LABELS, collect
-from pmdc.rundir import CHECKPOINT, CONFIG, EVALUATION
-from pmdc.runs import load_run
 
 METHODS = ("pmdc", "pmdc-absp", "asac", "asac-no-age", "sac", "pd")
 

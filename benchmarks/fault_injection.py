@@ -54,7 +54,7 @@ def child_sweep(out: Path) -> None:
     """The sweep the benchmark kills (run in a child process)."""
     import dataclasses
 
-    from pmdc.sweep import GRIDS, run_sweep
+    from pmdc.experiments.sweep import GRIDS, run_sweep
 
     grid = dataclasses.replace(
         GRIDS["quick"],

@@ -26,9 +26,9 @@ import torch
 
 import pmdc
 from pmdc.delays import PRESETS
-from pmdc.parallel import EnvProcess
-from pmdc.sac import SAC, SAC_PRESETS
-from pmdc.train import run_episode
+from pmdc.experiments.parallel import EnvProcess
+from pmdc.experiments.train import run_episode
+from pmdc.learning.sac import SAC, SAC_PRESETS
 
 
 def seconds(method: str, delay: str, args: argparse.Namespace) -> float:

@@ -21,9 +21,9 @@ import numpy as np
 import torch
 
 import pmdc
+from pmdc.correction.wrappers import PredictiveDelayCorrection
 from pmdc.delays import RandomDelay, parse_delay
-from pmdc.dynamics import DynamicsConfig
-from pmdc.wrappers import PredictiveDelayCorrection
+from pmdc.learning.dynamics import DynamicsConfig
 
 
 class TrueStates(gym.Wrapper[Any, Any, Any, Any]):

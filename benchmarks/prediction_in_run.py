@@ -27,11 +27,11 @@ import numpy as np
 import torch
 
 import pmdc  # noqa: F401  (registers the environments)
+from pmdc.correction.predictors import ABSP, SBSP
+from pmdc.correction.wrappers import PredictiveDelayCorrection
 from pmdc.delays import RandomDelay, parse_delay
-from pmdc.predictors import ABSP, SBSP
-from pmdc.rundir import CONFIG, is_finished
-from pmdc.runs import load_run
-from pmdc.wrappers import PredictiveDelayCorrection
+from pmdc.experiments.rundir import CONFIG, is_finished
+from pmdc.experiments.runs import load_run
 
 
 class TrueStates(gym.Wrapper[Any, Any, Any, Any]):

@@ -21,10 +21,10 @@ import numpy as np
 import torch
 
 import pmdc  # noqa: F401  (registers the environments)
+from pmdc.correction.predictors import ABSP, SBSP
 from pmdc.delays import RandomDelay
-from pmdc.dynamics import EnsembleDynamics
 from pmdc.envs.base import LocalRemoteEnv
-from pmdc.predictors import ABSP, SBSP
+from pmdc.learning.dynamics import EnsembleDynamics
 
 Arrival = tuple[np.ndarray, np.ndarray | None, int | None]
 

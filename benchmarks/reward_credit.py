@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pmdc.report import LABELS, Run, collect
+from pmdc.experiments.report import LABELS, Run, collect
 
 METHODS = ("pmdc", "pmdc-absp", "asac", "sac")
 

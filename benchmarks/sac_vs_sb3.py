@@ -26,10 +26,10 @@ import numpy as np
 import torch
 
 import pmdc
-from pmdc.evaluation import evaluate
-from pmdc.parallel import EnvProcess
-from pmdc.sac import SAC, SACConfig
-from pmdc.train import run_episode
+from pmdc.experiments.evaluation import evaluate
+from pmdc.experiments.parallel import EnvProcess
+from pmdc.experiments.train import run_episode
+from pmdc.learning.sac import SAC, SACConfig
 
 
 def train_ours(

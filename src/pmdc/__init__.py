@@ -31,7 +31,7 @@ __all__ = ["ENV_IDS", "METHODS", "__version__", "load_run", "make_env"]
 def __getattr__(name: str) -> object:
     """``pmdc.load_run``, imported on first use: ``import pmdc`` does not load PyTorch."""
     if name == "load_run":
-        from pmdc.runs import load_run
+        from pmdc.experiments.runs import load_run
 
         return load_run
     raise AttributeError(f"module 'pmdc' has no attribute {name!r}")

@@ -9,7 +9,9 @@ from pathlib import Path
 from typing import Any
 
 import pmdc
-from pmdc.baseline import (
+from pmdc.delays import PRESETS, DelaySpec, describe_preset, parse_delay
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, substeps_for
+from pmdc.experiments.baseline import (
     KD_GRID,
     KP_GRID,
     TrackingResult,
@@ -17,19 +19,17 @@ from pmdc.baseline import (
     run_episodes,
     tune_fixed_gains,
 )
-from pmdc.blocks import blocks, copy_blocks
-from pmdc.delays import PRESETS, DelaySpec, describe_preset, parse_delay
-from pmdc.dynamics import EnsembleDivergence
-from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, substeps_for
-from pmdc.grids import GRIDS, Grid, load_grid
+from pmdc.experiments.blocks import blocks, copy_blocks
+from pmdc.experiments.grids import GRIDS, Grid, load_grid
+from pmdc.experiments.report import BLOCKS as REPORT_BLOCKS
+from pmdc.experiments.report import write_report
+from pmdc.experiments.rundir import CHECKPOINT, atomic_write_text
+from pmdc.experiments.runs import load_run
+from pmdc.experiments.sweep import BACKENDS, ERROR_FILE, Outcome, run_sweep
+from pmdc.experiments.train import RunConfig, train
+from pmdc.learning.dynamics import EnsembleDivergence
+from pmdc.learning.sac import SAC_PRESETS
 from pmdc.make import METHODS
-from pmdc.report import BLOCKS as REPORT_BLOCKS
-from pmdc.report import write_report
-from pmdc.rundir import CHECKPOINT, atomic_write_text
-from pmdc.runs import load_run
-from pmdc.sac import SAC_PRESETS
-from pmdc.sweep import BACKENDS, ERROR_FILE, Outcome, run_sweep
-from pmdc.train import RunConfig, train
 from pmdc.validation import check_integer, check_seed
 
 #: Held-out seeds for the evaluation after tuning start here, away from the tuning seeds.

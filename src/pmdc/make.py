@@ -42,7 +42,8 @@ def make_env(
             ``"pmdc-absp"`` (ABSP prediction).
         seed: seeds the first ``reset()`` (environment and channel), the action space and the
             dynamics ensemble of the PMDC methods.
-        pmdc_kwargs: passed to :class:`~pmdc.wrappers.PredictiveDelayCorrection` (PMDC methods).
+        pmdc_kwargs: passed to :class:`~pmdc.correction.wrappers.PredictiveDelayCorrection`
+            (PMDC methods).
         **env_kwargs: passed to ``gymnasium.make``.
 
     Raises:
@@ -79,7 +80,7 @@ def make_env(
         env = augmented_view_without_ages(channel)
     else:
         # Imported here so that `import pmdc` (and the point-mass twin) does not load PyTorch.
-        from pmdc.wrappers import PredictiveDelayCorrection
+        from pmdc.correction.wrappers import PredictiveDelayCorrection
 
         predictor = "sbsp" if method == "pmdc" else "absp"
         kwargs = {"seed": seed or 0, **(pmdc_kwargs or {})}

@@ -1,0 +1,231 @@
+"""PMDC as a Gymnasium wrapper: the delay channel, a state predictor and the augmentation."""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from pmdc.correction.predictors import ABSP, SBSP, Model, StatePredictor
+from pmdc.delays import ConstantDelay, RandomDelay
+from pmdc.learning.dynamics import DynamicsConfig, EnsembleDynamics
+
+PREDICTORS: dict[str, type[StatePredictor]] = {"sbsp": SBSP, "absp": ABSP}
+
+
+class PredictiveDelayCorrection(
+    gym.Wrapper[np.ndarray, np.ndarray, Any, Any], gym.utils.RecordConstructorArgs
+):
+    """Predictive Model Delay Correction: the agent acts on the state ``alpha`` steps ahead.
+
+    Wraps a :class:`~pmdc.delays.RandomDelay` channel whose action delay ``alpha`` is constant
+    (the paper's setting; its observation delay may be random). Each step the agent sees
+
+    * the predicted state ``s_{t + alpha}``, where the system will be when the action it now
+      chooses takes effect, from :class:`~pmdc.correction.predictors.SBSP`
+      (``predictor="sbsp"``, the paper's method) or :class:`~pmdc.correction.predictors.ABSP`
+      (``"absp"``), recalibrated against every new observation at the true time the channel
+      reports (``info["observation_age"]``);
+    * followed by its last ``stochastic_range`` actions (oldest first): the actions over the
+      random part of the delay only, where A-SAC carries every action of the round trip.
+
+    The reward is the known reward function applied to the predicted state (the paper assumes
+    the reward is known), so the agent is credited in the same step as its prediction.
+
+    **Model training schedule.** With the default ensemble, every transition the channel
+    reveals enters the model's buffer: two observations of consecutive times, with the action
+    applied in between, from every packet that arrives (``info["arrivals"]``). Every
+    ``train_every`` agent steps the wrapper then takes ``gradient_steps`` gradient steps, once
+    the buffer holds ``learning_starts`` transitions. ``train_every=0`` switches the steps off
+    (the buffer still fills, and :meth:`train_model` lets the caller drive training);
+    ``learn=False`` freezes the model altogether. A learning PMDC environment changes as its
+    model learns, so the same seed gives the same episode only with ``learn=False`` or from the
+    same model state.
+
+    ``info`` adds ``model_evaluations`` (this episode so far), ``ensemble_variance`` (of this
+    step's newest prediction, for the default ensemble; 0 when no prediction was needed) and
+    ``model_loss`` (of the latest gradient step, once there is one);
+    ``predictor.total_evaluations`` counts across episodes.
+
+    Args:
+        env: the delay channel (a :class:`~pmdc.delays.RandomDelay`) around the system.
+        predictor: ``"sbsp"`` or ``"absp"``.
+        model: ``model(state, action) -> next state``; by default an
+            :class:`~pmdc.learning.dynamics.EnsembleDynamics` built from ``dynamics_config``
+            and ``seed``.
+        dynamics_config: hyper-parameters of the default ensemble.
+        reward_fn: the known reward of a state; by default the environment's
+            ``reward_from_observation``.
+        train_every: agent steps between training calls (0: never).
+        gradient_steps: gradient steps per training call.
+        learn: collect transitions and train at all (``False``: a frozen model).
+        seed: seeds the default ensemble.
+
+    Example:
+        >>> import pmdc
+        >>> env = pmdc.make_env("pmdc/LocalRemotePointMass-v0", delay="paper-90-130",
+        ...                     method="pmdc", seed=0)
+        >>> env.observation_space.shape  # predicted state + 4 actions of the 1-5 step range
+        (20,)
+        >>> obs, info = env.reset()
+        >>> info["model_evaluations"]  # alpha = 8 predictions fill the state buffer
+        8
+    """
+
+    def __init__(
+        self,
+        env: RandomDelay,
+        predictor: str = "sbsp",
+        model: Model | None = None,
+        *,
+        dynamics_config: DynamicsConfig | None = None,
+        reward_fn: Callable[[np.ndarray], float] | None = None,
+        train_every: int = 1,
+        gradient_steps: int = 1,
+        learn: bool = True,
+        seed: int = 0,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            predictor=predictor,
+            train_every=train_every,
+            gradient_steps=gradient_steps,
+            learn=learn,
+            seed=seed,
+        )
+        gym.Wrapper.__init__(self, env)
+        if not isinstance(env, RandomDelay):
+            raise TypeError(f"env must be a RandomDelay channel, got {type(env).__name__}")
+        channel = env
+        if not isinstance(channel.action_delay, ConstantDelay):
+            raise ValueError(f"PMDC needs a constant action delay, got {channel.action_delay!r}")
+        if channel.action_loss > 0:
+            raise ValueError(
+                f"PMDC needs every action to arrive, got action_loss={channel.action_loss}"
+            )
+        if predictor not in PREDICTORS:
+            raise ValueError(f"predictor must be one of {list(PREDICTORS)}, got {predictor!r}")
+        for name, value in (("train_every", train_every), ("gradient_steps", gradient_steps)):
+            if value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        state_space, action_space = channel.observation_space, channel.action_space
+        if not isinstance(state_space, gym.spaces.Box) or not isinstance(
+            action_space, gym.spaces.Box
+        ):
+            raise TypeError("PMDC needs Box observation and action spaces")
+        state_dim, action_dim = state_space.shape[0], action_space.shape[0]
+        if model is None:
+            features = getattr(channel.unwrapped, "model_features", None)
+            model = EnsembleDynamics(
+                state_dim, action_dim, dynamics_config, seed=seed, state_features=features
+            )
+        if reward_fn is None:
+            reward_fn = getattr(channel.unwrapped, "reward_from_observation", None)
+            if reward_fn is None:
+                raise ValueError("reward_fn is needed for an environment without one")
+        self.model = model
+        self.reward_fn = reward_fn
+        self.channel = channel
+        self.alpha = channel.action_delay.min_steps
+        self.predictor = PREDICTORS[predictor](model, self.alpha, channel.initial_action)
+        self.train_every, self.gradient_steps = int(train_every), int(gradient_steps)
+        self.learn = bool(learn)
+        self.history_length = channel.stochastic_range
+        self.observation_space = gym.spaces.Box(
+            low=np.concatenate(
+                [np.full(state_dim, -np.inf), np.tile(action_space.low, self.history_length)]
+            ),
+            high=np.concatenate(
+                [np.full(state_dim, np.inf), np.tile(action_space.high, self.history_length)]
+            ),
+            dtype=np.float64,
+        )
+        self._history: deque[np.ndarray] = deque(maxlen=max(self.history_length, 1))
+        self._step = 0
+        self._latest_time = 0
+        self._observed: dict[int, np.ndarray] = {}  # recent real states by time, for the model
+        self._last_loss = float("nan")
+        self._predicted = False
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the channel and fill the future-state buffer from the reset observation."""
+        observation, info = self.env.reset(seed=seed, options=options)
+        self._step = self._latest_time = 0
+        self._observed = {0: np.asarray(observation, dtype=np.float64)}
+        self._history.clear()
+        self._history.extend([self.channel.initial_action.astype(np.float64)] * self.history_length)
+        prediction = self.predictor.reset(self._observed[0])
+        self._predicted = self.alpha > 0
+        return self._augmented(prediction), self._info(info)
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Send ``action`` through the channel and predict one step further."""
+        observation, _, terminated, truncated, info = self.env.step(action)
+        time = self._step + 1 - info["observation_age"]
+        self._step += 1
+        new_state = np.asarray(observation, dtype=np.float64) if time > self._latest_time else None
+        calls_before = self.predictor.evaluations
+        prediction = self.predictor.step(np.asarray(action), new_state, time)
+        self._predicted = self.predictor.evaluations > calls_before
+        if new_state is not None:
+            self._latest_time = time
+        if self.learn:
+            self._collect(info["arrivals"])
+        if self.history_length:
+            self._history.append(np.array(action, dtype=np.float64))  # a copy
+        if self.learn and self.train_every and self._step % self.train_every == 0:
+            self.train_model(self.gradient_steps)
+        reward = self.reward_fn(prediction)
+        return self._augmented(prediction), reward, terminated, truncated, self._info(info)
+
+    def _collect(self, arrivals: list[tuple[int, np.ndarray]]) -> None:
+        """Give the model every true transition revealed: observations of consecutive times."""
+        if not isinstance(self.model, EnsembleDynamics):
+            return
+        for time, observation in arrivals:
+            state = np.asarray(observation, dtype=np.float64)
+            self._observed[time] = state
+            for start in (time - 1, time):
+                if start in self._observed and start + 1 in self._observed:
+                    applied = self.predictor.applied_action(start)
+                    self.model.add(self._observed[start], applied, self._observed[start + 1])
+        horizon = self._latest_time - self.channel.observation_delay.max_steps - 1
+        for time in [time for time in self._observed if time < horizon]:
+            del self._observed[time]
+
+    def train_model(self, gradient_steps: int = 1) -> float | None:
+        """Take up to ``gradient_steps`` gradient steps on the default ensemble; the last loss.
+
+        Returns ``None`` while the buffer is still below ``learning_starts`` (or for a model that
+        is not an :class:`~pmdc.learning.dynamics.EnsembleDynamics`).
+        """
+        loss = None
+        if isinstance(self.model, EnsembleDynamics):
+            for _ in range(gradient_steps):
+                loss = self.model.train_step()
+                if loss is None:
+                    break
+                self._last_loss = loss
+        return loss
+
+    def _augmented(self, prediction: np.ndarray) -> np.ndarray:
+        if not self.history_length:
+            return prediction
+        return np.concatenate([prediction, *self._history])
+
+    def _info(self, info: dict[str, Any]) -> dict[str, Any]:
+        extra: dict[str, Any] = {"model_evaluations": self.predictor.evaluations}
+        if hasattr(self.model, "last_variance"):
+            # No model call this step (the state was observed, not predicted): no spread.
+            variance = float(self.model.last_variance) if self._predicted else 0.0
+            extra["ensemble_variance"] = variance
+        if not np.isnan(self._last_loss):
+            extra["model_loss"] = self._last_loss
+        return {**info, **extra}

@@ -1,0 +1,284 @@
+"""``REPORT.md``: the figures and the tables in one document, with its marked blocks."""
+
+from __future__ import annotations
+
+import os
+import platform
+from collections.abc import Sequence
+from pathlib import Path
+
+from pmdc.experiments.blocks import mark
+from pmdc.experiments.grids import Grid
+from pmdc.experiments.report.collect import Cells, Run, collect
+from pmdc.experiments.report.figures import figure_training, figure_trajectories, figure_variance
+from pmdc.experiments.report.published import PAPER_TABLE_I
+from pmdc.experiments.report.tables import (
+    FAILED_EPISODE,
+    is_paper_grid,
+    median_wall_time,
+    table_comparisons,
+    table_failed_episodes,
+    table_gains,
+    table_i,
+    table_ii,
+    table_ii_final_episode,
+    table_seeds,
+)
+from pmdc.experiments.rundir import (
+    atomic_write_text,
+)
+
+REPORT_FILE = "REPORT.md"
+
+
+#: The marked blocks of ``REPORT.md`` that ``pmdc report --update FILE`` copies into ``FILE``.
+BLOCKS = (
+    "summary",
+    "table-ii",
+    "table-ii-iqm",
+    "table-ii-seeds",
+    "comparisons",
+    "table-ii-policy",
+    "table-ii-iqm-policy",
+    "comparisons-policy",
+    "table-ii-final-episode",
+    "failed-episodes",
+    "table-i",
+)
+
+
+def _gains_section(grid: Grid, cells: Cells) -> list[str]:
+    """The report's section on the gains the policies applied, where the runs recorded them."""
+    table = table_gains(grid, cells)
+    if not table:
+        return []
+    return [
+        "## Gains in the evaluation",
+        "",
+        "The gains each policy applied at the remote PD over the evaluation episodes, mean ± "
+        "spread over the steps of the cell's runs, leaving out each episode's first α steps "
+        "(the constant action delay), when the channel's initial action applies:",
+        "",
+        *table,
+        "",
+    ]
+
+
+def _cost_against_paper(grid: Grid, cells: Cells) -> str:
+    """One seed of the paper's twelve Table I cells here, against the paper's GPU hours."""
+    paper_hours = sum(sum(row.values()) for row in PAPER_TABLE_I.values()) / 3600
+    cells_i = [(m, d) for m in PAPER_TABLE_I for d in PAPER_TABLE_I[m] if m in grid.methods]
+    known = [(m, d) for m, d in cells_i if d in grid.delays and cells.get(m, d)]
+    text = (
+        f"The paper's Table I sums to {paper_hours:.1f} GPU-hours per seed on an RTX 3080 "
+        f"({3 * paper_hours:.1f} h over its 3 runs per cell)."
+    )
+    if grid.preset != "paper":
+        return text + f" This grid's SAC preset is `{grid.preset}`, not the paper's: no comparison."
+    if len(known) < len(cells_i):
+        return text + f" Only {len(known)} of its {len(cells_i)} cells have a finished run here."
+    hours = sum(median_wall_time(cells.get(m, d)) for m, d in known) / 3600
+    return text + (
+        f" Here one seed of those {len(known)} cells takes {hours:.1f} hours of one CPU core "
+        f"(80k steps each; the sum of Table I's medians), {hours / paper_hours:.2f}× the "
+        "paper's time."
+    )
+
+
+def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:
+    """One line per run not finished; a seed with no run begun at all is one line."""
+    lines = []
+    for seed in sorted({run.seed for run in runs}):
+        of_seed = [run for run in runs if run.seed == seed]
+        if all(run.status == "missing" for run in of_seed):
+            lines.append(f"- seed {seed}: none of its {len(of_seed)} runs has started")
+            continue
+        lines += [
+            f"- `{run.directory.relative_to(directory)}`: {run.status}"
+            + (f" ({run.steps_done} steps so far)" if run.status == "unfinished" else "")
+            + (
+                f": {run.problem}; delete the run's directory and rerun `pmdc reproduce` to "
+                "train it again"
+                if run.status == "damaged"
+                else ""
+            )
+            for run in of_seed
+            if run.status != "finished"
+        ]
+    return lines
+
+
+def _complete_seeds(runs: Sequence[Run]) -> str:
+    """Which seeds have every run finished: "seeds 0–2 complete"."""
+    seeds = sorted({run.seed for run in runs})
+    complete = [s for s in seeds if all(r.status == "finished" for r in runs if r.seed == s)]
+    if not complete:
+        return "no seed complete"
+    if len(complete) > 2 and complete == list(range(complete[0], complete[-1] + 1)):
+        named = f"{complete[0]}–{complete[-1]}"
+    else:
+        named = ", ".join(map(str, complete))
+    return f"seed{'s' if len(complete) > 1 else ''} {named} complete"
+
+
+def _machine() -> str:
+    model = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    return (
+        f"{model}, {os.cpu_count()} logical CPUs, {platform.system()}, "
+        f"Python {platform.python_version()}"
+    )
+
+
+def write_report(directory: str | os.PathLike[str]) -> Path:
+    """Write ``REPORT.md`` and its PNG figures into the sweep ``directory``; the report's path.
+
+    Raises:
+        ValueError: if ``directory`` is not a sweep directory.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    directory = Path(directory)
+    grid, seeds, runs = collect(directory)
+    cells = Cells(runs, seeds)
+    finished = [run for run in runs if run.status == "finished"]
+    lines = [
+        f"# Reproduction report: grid `{grid.name}`",
+        "",
+        f"System `{grid.env_id}`, {grid.steps} steps per learned run, SAC preset `{grid.preset}`, "
+        f"{seeds} seeds, {grid.eval_episodes} evaluation episodes per run. "
+        f"Machine: {_machine()}.",
+        "",
+        *mark(
+            "summary",
+            [
+                f"**{len(finished)} of {len(runs)} runs finished** ({_complete_seeds(runs)}). "
+                "Their training wall time adds up to "
+                f"{sum(run.summary['wall_time'] for run in finished) / 3600:.2f} h of one core "
+                "each (runs share the machine's cores, one run per core).",
+                *(["", _cost_against_paper(grid, cells)] if is_paper_grid(grid) else []),
+            ],
+        ),
+        "",
+    ]
+    absent = [run for run in runs if run.status != "finished"]
+    if absent:
+        lines += ["## Not in the tables", "", *_absent_lines(runs, directory)]
+        lines += ["", "Rerun the same `pmdc reproduce` command to finish them.", ""]
+    figures = {
+        "fig3_training.png": figure_training,
+        "fig3_trajectories.png": figure_trajectories,
+        "fig2_variance.png": figure_variance,
+    }
+    drawn = {name: make(grid, cells, directory / name) for name, make in figures.items()}
+    paper, iqm = table_ii(grid, cells)
+    policy_paper, policy_iqm = table_ii(grid, cells, "policy")
+    lines += [
+        "## Training curves (Fig. 3 a–f)",
+        "",
+        "Reward per step measured at the environment (−tracking error, m) per training episode; "
+        "mean over seeds with a 95% confidence band; the grey line is the grid-tuned fixed PD.",
+        "",
+        "![training curves](fig3_training.png)" if drawn["fig3_training.png"] else "No curve yet.",
+        "",
+        "## Table II: final performance",
+        "",
+        "Per-step reward (m) over the held-out evaluation episodes of each finished run, "
+        "mean ± std pooled over seeds (the paper's form):",
+        "",
+        *mark("table-ii", paper),
+        "",
+        "Interquartile mean over seeds of each run's mean reward, with its 95% stratified "
+        "bootstrap confidence interval (rliable):",
+        "",
+        *mark("table-ii-iqm", iqm),
+        "",
+        "Each run's mean reward, for seeds 0, 1, … in order (– where the seed's run has not "
+        "finished):",
+        "",
+        *mark("table-ii-seeds", table_seeds(grid, cells)),
+        "",
+        "Probability of improvement: the chance that a run of the first method ends with a "
+        "higher reward than a run of the second (ties count half; 0.5 is even), and the exact "
+        "two-sided Mann-Whitney p-value. With few seeds p cannot be small: at best 0.33 for 2 "
+        "seeds against 2, 0.1 for 3 against 3, 0.008 for 5 against 5. Last, in how many of the "
+        "seeds both have the first scored higher: every run of a seed is evaluated on the same "
+        "held-out episodes, so this count is paired:",
+        "",
+        *mark("comparisons", table_comparisons(grid, cells)),
+        "",
+        "## Table II over the policy's own steps",
+        "",
+        "The same figures over each evaluation episode's steps after its first α (the constant "
+        "action delay, in steps). Over the first α steps the channel's initial action applies, "
+        "bit for bit the same for every method, so only the later steps score what a policy "
+        "chose. Mean ± std pooled over seeds and steps:",
+        "",
+        *mark("table-ii-policy", policy_paper),
+        "",
+        "Interquartile mean over seeds, with its 95% bootstrap interval:",
+        "",
+        *mark("table-ii-iqm-policy", policy_iqm),
+        "",
+        "The comparisons on these steps:",
+        "",
+        *mark("comparisons-policy", table_comparisons(grid, cells, "policy")),
+        "",
+        "## Table II as the paper measured it",
+        "",
+        "The paper's Table II is the reward of each run's final training episode (its agent "
+        "exploring, on a training seed), not a held-out evaluation. The same statistic here, "
+        "measured at the environment (−mean tracking error of the run's last training episode), "
+        "mean ± std over seeds" + (", beside the published one:" if is_paper_grid(grid) else ":"),
+        "",
+        *mark("table-ii-final-episode", table_ii_final_episode(grid, cells)),
+        "",
+        *_gains_section(grid, cells),
+        "## Failed training episodes",
+        "",
+        f"Training episodes whose tracking error is over {FAILED_EPISODE:g}× their run's median, "
+        "for seeds 0, 1, … in order (– where the seed's run has not finished), and the largest "
+        "ensemble variance of any episode (the members' "
+        "variance per prediction; Fig. 2 shows its typical level):",
+        "",
+        *mark("failed-episodes", table_failed_episodes(grid, cells)),
+        "",
+        "## Table I: wall time",
+        "",
+        "Training wall time per run, scaled to 80k steps (ours: the median over seeds on this "
+        "machine's CPU, one core per run"
+        + ("; the paper: the mean of 3 runs on an RTX 3080" if is_paper_grid(grid) else "")
+        + "), and the ratios between methods. These are medians over runs that shared the cores "
+        "differently; `benchmarks/method_overhead.py` measures the methods side by side in "
+        "one process, which is the ratio to quote:",
+        "",
+        *mark("table-i", table_i(grid, cells)),
+        "",
+        "## Best test trajectories (Fig. 3 g–i)",
+        "",
+        "Operator (dashed) and remote (solid) end effector over the best of the evaluation "
+        "episodes of the lowest finished seed.",
+        "",
+        "![trajectories](fig3_trajectories.png)" if drawn["fig3_trajectories.png"] else "None yet.",
+        "",
+        "## Ensemble variance (Fig. 2)",
+        "",
+        "The members' variance per prediction, geometric mean over seeds: SBSP (PMDC, solid) "
+        "and ABSP (dashed). Both train the same ensemble on the same kind of transitions. Each "
+        "step records the variance of the call that makes the agent's state, whose input is "
+        "itself predicted in both: for ABSP the last of α or more calls rolled from the newest "
+        "observation through the actions in flight, for SBSP one step beyond its buffer, whose "
+        "states are earlier predictions shifted by each observation's error.",
+        "",
+        "![ensemble variance](fig2_variance.png)" if drawn["fig2_variance.png"] else "None yet.",
+        "",
+    ]
+    path = directory / REPORT_FILE
+    atomic_write_text(path, "\n".join(lines))
+    return path

@@ -1,0 +1,140 @@
+"""A finished (or checkpointed) run, loaded in one call: its configuration, policy and ensemble.
+
+Example:
+    >>> import pmdc  # doctest: +SKIP
+    >>> run = pmdc.load_run("runs/paper/pmdc/paper-90-130/seed-0")  # doctest: +SKIP
+    >>> env = run.make_env(delay="paper-250-290")  # the same policy under another delay
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from pmdc.delays import DelaySpec, parse_delay
+from pmdc.experiments.rundir import CHECKPOINT, CONFIG, SUMMARY, read_json
+from pmdc.experiments.settings import PMDCConfig, SystemConfig
+from pmdc.experiments.train import RunConfig, _load_checkpoint
+from pmdc.learning.dynamics import DynamicsConfig
+from pmdc.learning.sac import SAC, SACConfig
+from pmdc.make import make_env
+
+
+def config_from_dict(saved: dict[str, Any]) -> RunConfig:
+    """The :class:`~pmdc.experiments.train.RunConfig` a ``config.json`` holds.
+
+    Older files lack the ``env`` and ``pmdc`` sections: they get the defaults.
+
+    Raises:
+        ValueError: for a file that is not a learned run's configuration.
+    """
+    sections = {"env", "sac", "pmdc"}
+    own = {f.name for f in dataclasses.fields(RunConfig)} - sections
+    if not isinstance(saved, dict) or saved.get("method") == "pd" or "method" not in saved:
+        raise ValueError("the configuration is not a learned run's (a fixed-gain PD run?)")
+    unknown = sorted(set(saved) - own - sections)
+    if unknown:
+        raise ValueError(f"the configuration has settings no run has: {', '.join(unknown)}")
+
+    def tuples(values: dict[str, Any]) -> dict[str, Any]:
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+
+    pmdc_saved = dict(saved.get("pmdc", {}))
+    dynamics = DynamicsConfig(**tuples(pmdc_saved.pop("dynamics", {})))
+    return RunConfig(
+        **{key: value for key, value in saved.items() if key in own},
+        env=SystemConfig(**saved.get("env", {})),
+        sac=SACConfig(**tuples(saved["sac"])) if "sac" in saved else None,  # type: ignore[arg-type]
+        pmdc=PMDCConfig(**pmdc_saved, dynamics=dynamics),
+    )
+
+
+@dataclass
+class TrainedRun:
+    """What :func:`load_run` returns.
+
+    Attributes:
+        directory: the run directory.
+        config: its resolved configuration.
+        agent: the SAC learner with the checkpoint's networks.
+        dynamics: the PMDC ensemble's state (``None`` for the other methods).
+        summary: ``summary.json`` of a finished run, else ``None``.
+    """
+
+    directory: Path
+    config: RunConfig
+    agent: SAC
+    dynamics: dict[str, Any] | None
+    summary: dict[str, Any] | None
+
+    def policy(self, observation: np.ndarray) -> np.ndarray:
+        """The trained policy's deterministic action."""
+        return self.agent.act(observation, deterministic=True)
+
+    def make_env(
+        self, delay: str | DelaySpec | None = None, **env_kwargs: Any
+    ) -> gym.Env[Any, Any]:
+        """The run's environment (its method's view, its ensemble frozen), or another one.
+
+        Args:
+            delay: a delay specification other than the run's own (:mod:`pmdc.delays.spec`).
+            **env_kwargs: system settings other than the run's own (``control_period_ms``...).
+
+        Raises:
+            ValueError: if the policy cannot read that view (A-SAC's grows with the delay).
+        """
+        config = self.config
+        spec = parse_delay(config.delay if delay is None else delay)
+        env = make_env(
+            config.env_id,
+            delay=spec,
+            method=config.method,
+            seed=config.seed,
+            pmdc_kwargs={**config.pmdc.kwargs(), "learn": False},
+            **{**config.env.kwargs(), **env_kwargs},
+        )
+        size = int(np.prod(env.observation_space.shape or (0,)))
+        if size != self.agent.obs_dim:
+            env.close()
+            raise ValueError(
+                f"the policy of {str(self.directory)!r} reads {self.agent.obs_dim} inputs, but "
+                f"{config.method}'s view under {spec.text!r} has {size}: a view that carries the "
+                "delay's actions changes size with it"
+            )
+        if self.dynamics is not None:
+            env.model.load_state_dict(self.dynamics)  # type: ignore[attr-defined]
+        return env
+
+
+def load_run(path: str | os.PathLike[str]) -> TrainedRun:
+    """Load the run in ``path``: configuration, policy (its latest checkpoint) and ensemble.
+
+    Raises:
+        ValueError: for a directory that is not a learned run, or a damaged checkpoint.
+    """
+    directory = Path(path)
+    if not (directory / CONFIG).is_file():
+        raise ValueError(f"run {str(directory)!r} has no {CONFIG}: not a pmdc run directory")
+    try:
+        config = config_from_dict(read_json(directory / CONFIG))
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{str(directory / CONFIG)!r}: {error}") from None
+    if not (directory / CHECKPOINT).is_file():
+        raise ValueError(f"run {str(directory)!r} has no checkpoint ({CHECKPOINT}) to load")
+    checkpoint = _load_checkpoint(directory / CHECKPOINT)
+    probe = make_env(config.env_id, delay=config.delay, method=config.method, **config.env.kwargs())
+    try:
+        obs_dim = int(np.prod(probe.observation_space.shape or (0,)))
+        action_dim = int(np.prod(probe.action_space.shape or (0,)))
+    finally:
+        probe.close()
+    agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed)
+    agent.load_state_dict(checkpoint["agent"])
+    summary = read_json(directory / SUMMARY) if (directory / SUMMARY).is_file() else None
+    return TrainedRun(directory, config, agent, checkpoint["dynamics"], summary)

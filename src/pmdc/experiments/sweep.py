@@ -1,0 +1,376 @@
+"""A grid of runs, on a local pool of processes or on Ray, resumable at any moment.
+
+A sweep directory holds ``sweep.json`` (the grid and the seeds asked for) and one run directory
+per job, named ``<method>/<delay>/seed-<s>``. Running a sweep again skips the finished runs
+(those with a ``summary.json``) and resumes the others from their checkpoints, so a sweep killed
+at any moment loses at most each run's work since its last checkpoint. Every job runs in its own
+process with one intra-op thread.
+
+What a sweep runs is a :class:`~pmdc.experiments.grids.Grid`, read from a TOML file.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import multiprocessing.connection
+import os
+import signal
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pmdc.experiments.baseline import run_fixed_gains
+from pmdc.experiments.grids import (
+    GRIDS as GRIDS,
+)  # re-exported: pmdc.experiments.sweep.GRIDS is public
+from pmdc.experiments.grids import MAX_SEEDS, Grid, Job
+from pmdc.experiments.rundir import (
+    LOCK,
+    atomic_write_json,
+    checked_directory,
+    is_finished,
+    read_json,
+)
+from pmdc.experiments.train import RunConfig
+from pmdc.validation import check_integer
+
+SWEEP_FILE = "sweep.json"
+ERROR_FILE = "error.txt"
+BACKENDS = ("local", "ray")
+PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of a job: ``done`` (run now), ``skipped`` (finished before) or ``failed``."""
+
+    name: str
+    status: str
+    seconds: float = 0.0
+    error: str = ""
+
+
+def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
+    """Run (or resume) one job into ``root / job.name``; an error is recorded, not raised."""
+    from pmdc.experiments.train import train
+
+    run = Path(root) / job.name
+    if is_finished(run):
+        return Outcome(job.name, "skipped")
+    (run / ERROR_FILE).unlink(missing_ok=True)  # an earlier failure is being retried
+    start = time.perf_counter()
+    try:
+        if isinstance(job.config, RunConfig):
+            train(job.config, run, resume=True, progress=False)
+        else:
+            run_fixed_gains(job.config, run)
+    except Exception as error:
+        run.mkdir(parents=True, exist_ok=True)
+        (run / ERROR_FILE).write_text(traceback.format_exc())
+        return Outcome(job.name, "failed", time.perf_counter() - start, f"{error}")
+    return Outcome(job.name, "done", time.perf_counter() - start)
+
+
+def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -> list[Job]:
+    """Check ``out`` against ``grid`` and record the sweep; the jobs, before any work.
+
+    A sweep directory may be rerun with more seeds, never with another grid.
+
+    Raises:
+        ValueError: if ``out`` holds a sweep of another grid, or something that is not a sweep.
+    """
+    out = Path(out)
+    jobs = grid.jobs(seeds)
+    saved = _check_directory(grid, out)
+    if saved is not None:
+        seeds = max(saved["seeds"], seeds or grid.seeds)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / SWEEP_FILE, {"grid": grid.as_dict(), "seeds": seeds or grid.seeds})
+    return jobs
+
+
+def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
+    """Refuse ``out`` unless it is new, empty or a sweep of ``grid``; its record, if any."""
+    record = out / SWEEP_FILE
+    if record.exists():
+        saved = _read_record(record)
+        # A grid setting added since the sweep began has its default there.
+        defaults = Grid(name=grid.name).as_dict()
+        recorded = {**{key: defaults[key] for key in defaults if key not in saved["grid"]}}
+        recorded.update(saved["grid"])
+        if recorded != grid.as_dict():
+            changed = sorted(
+                key for key, value in grid.as_dict().items() if recorded.get(key) != value
+            )
+            raise ValueError(
+                f"out {str(out)!r} holds a sweep of another grid "
+                f"(differs in {', '.join(changed)}); use another directory"
+            )
+        return saved
+    if out.exists() and (
+        not out.is_dir()
+        or any(path.suffix != ".tmp" and path.name != LOCK for path in out.iterdir())
+    ):
+        raise ValueError(f"out {str(out)!r} exists and is not a pmdc sweep directory")
+    return None
+
+
+def _read_record(record: Path) -> dict[str, Any]:
+    """A sweep's ``sweep.json``, or a ``ValueError`` naming it if it is not one."""
+    saved = read_json(record)
+    if not (
+        isinstance(saved, dict)
+        and isinstance(saved.get("grid"), dict)
+        and isinstance(saved.get("seeds"), int)
+    ):
+        raise ValueError(f"{str(record)!r} is not a sweep record (a grid and its seeds)")
+    return saved
+
+
+def load_sweep(out: str | os.PathLike[str]) -> tuple[Grid, int]:
+    """The grid and number of seeds recorded in a sweep directory.
+
+    Raises:
+        ValueError: if its ``sweep.json`` is not a sweep record of a known grid's fields.
+    """
+    record = Path(out) / SWEEP_FILE
+    saved = _read_record(record)
+    return Grid.from_dict(saved["grid"], repr(str(record))), int(saved["seeds"])
+
+
+def run_sweep(
+    grid: Grid,
+    out: str | os.PathLike[str],
+    *,
+    seeds: int | None = None,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    on_outcome: Callable[[Outcome], None] | None = None,
+) -> list[Outcome]:
+    """Run every unfinished job of ``grid`` into the sweep directory ``out``.
+
+    Args:
+        grid: what to run (:data:`GRIDS` has the named ones).
+        out: the sweep directory; created, or continued if it holds this grid already.
+        seeds: seeds ``0 .. seeds-1`` (default: the grid's).
+        backend: ``local`` (a pool of processes here) or ``ray`` (tasks on a Ray cluster, whose
+            workers must see ``out`` at the same path: a shared file system).
+        workers: parallel jobs (default: the CPU count on ``local``, the cluster's on ``ray``).
+        address: the Ray cluster to join (``ray`` only; default: start a local one).
+        on_outcome: called as each job ends.
+
+    Returns:
+        The outcome of every job, in the grid's order.
+
+    Raises:
+        ValueError: for a bad backend, worker count or sweep directory, before any job runs.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if workers is not None:
+        check_integer("workers", workers, minimum=1)
+    if seeds is not None:
+        check_integer("seeds", seeds, minimum=1, maximum=MAX_SEEDS)
+    if address is not None and backend != "ray":
+        raise ValueError(f"address is for the ray backend only, got backend {backend!r}")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ValueError("backend 'ray' needs Ray: pip install 'pmdc[ray]'") from None
+    out = checked_directory("out", out)
+    _check_directory(grid, out)  # before anything is written; again under the lock
+    out.mkdir(parents=True, exist_ok=True)
+    with _sweep_lock(out):
+        for temporary in out.glob("*.tmp"):  # the sweep's own (its runs clean their own)
+            temporary.unlink(missing_ok=True)
+        jobs = prepare(grid, out, seeds)
+        return _run_jobs(jobs, str(out.resolve()), backend, workers, address, on_outcome)
+
+
+@contextmanager
+def _sweep_lock(out: Path) -> Iterator[None]:
+    """Hold ``out/.lock`` for the sweep: two sweeps must not write the same runs."""
+    import fcntl
+
+    with (out / ".lock").open("w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(
+                f"out {str(out)!r} is in use by another pmdc reproduce; wait for it or stop it"
+            ) from None
+        yield
+
+
+def _run_jobs(
+    jobs: Sequence[Job],
+    root: str,
+    backend: str,
+    workers: int | None,
+    address: str | None,
+    on_outcome: Callable[[Outcome], None] | None,
+) -> list[Outcome]:
+    """Run the unfinished ``jobs`` on ``backend``; every job's outcome, in order."""
+    report = on_outcome or (lambda outcome: None)
+    outcomes: dict[str, Outcome] = {}
+    pending = []
+    for job in jobs:
+        if is_finished(Path(root) / job.name):
+            outcomes[job.name] = Outcome(job.name, "skipped")
+            report(outcomes[job.name])
+        else:
+            pending.append(job)
+    runner = _run_local if backend == "local" else _run_ray
+    for outcome in runner(pending, root, workers, address):
+        outcomes[outcome.name] = outcome
+        report(outcome)
+    return [outcomes[job.name] for job in jobs]
+
+
+def _watch_lifeline(lifeline: Any) -> None:
+    """Exit this worker as soon as the sweep's process is gone, however it ended.
+
+    ``lifeline`` is the reading end of a pipe whose only writing end the sweep's process holds
+    (it never writes): when that process ends, even by ``kill -9``, the kernel closes it and the
+    read here returns end-of-file. A worker's parent is the forkserver, not the sweep, so
+    watching the parent would not do.
+    """
+
+    def watch() -> None:
+        try:
+            lifeline.recv_bytes()
+        except (EOFError, OSError):
+            pass
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _local_worker(job: Job, root: str, connection: Any, lifeline: Any) -> None:
+    _watch_lifeline(lifeline)
+    connection.send(run_job(job, root))
+    connection.close()
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as an interrupt so that the same clean-up runs."""
+
+    exit_status = 128 + signal.SIGTERM  # what the shell reports for a process it terminated
+
+
+@contextmanager
+def _terminate_on_sigterm() -> Iterator[None]:
+    """Turn SIGTERM into ``Terminated`` here, so the pool stops its workers first."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run_local(
+    jobs: Sequence[Job], root: str, workers: int | None, address: str | None
+) -> Iterator[Outcome]:
+    """One process per job, ``workers`` at a time; on an interrupt, every worker is stopped.
+
+    Each worker sends its outcome through a pipe of its own; a worker that ends without one
+    (killed, out of memory) is a failed job, recorded in its run's ``error.txt``.
+    """
+    context = multiprocessing.get_context("forkserver")
+    # Workers run the code loaded when the sweep began, even if the files change meanwhile.
+    context.set_forkserver_preload(["pmdc.experiments.sweep"])
+    limit = workers or len(os.sched_getaffinity(0))
+    lifeline, lifeline_end = context.Pipe(duplex=False)  # the sweep keeps the only writing end
+    queue = list(jobs)
+    running: dict[Any, tuple[Job, Any, Any]] = {}  # process sentinel -> (job, process, pipe)
+    with _terminate_on_sigterm():
+        try:
+            while queue or running:
+                while queue and len(running) < limit:
+                    job = queue.pop(0)
+                    reader, writer = context.Pipe(duplex=False)
+                    process = context.Process(
+                        target=_local_worker, args=(job, root, writer, lifeline), daemon=True
+                    )
+                    process.start()
+                    writer.close()
+                    running[process.sentinel] = (job, process, reader)
+                ready = multiprocessing.connection.wait(list(running))
+                for sentinel in ready:
+                    job, process, reader = running.pop(sentinel)
+                    yield _outcome_of(job, process, reader, root)
+        finally:
+            for _, process, _ in running.values():
+                process.terminate()
+            for _, process, _ in running.values():
+                process.join()
+            lifeline_end.close()
+            lifeline.close()
+
+
+def _outcome_of(job: Job, process: Any, reader: Any, root: str) -> Outcome:
+    """What an ended worker sent, or a failed outcome if it died before sending it."""
+    outcome: Outcome | None = None
+    try:
+        if reader.poll():
+            outcome = reader.recv()
+    except (EOFError, OSError):
+        outcome = None
+    finally:
+        reader.close()
+    process.join()
+    if outcome is None:
+        error = f"worker exited with code {process.exitcode} before finishing"
+        run = Path(root) / job.name
+        run.mkdir(parents=True, exist_ok=True)
+        (run / ERROR_FILE).write_text(error + "\n")
+        outcome = Outcome(job.name, "failed", error=error)
+    return outcome
+
+
+def _run_ray(
+    jobs: Sequence[Job], root: str, workers: int | None, address: str | None
+) -> Iterator[Outcome]:
+    """Each job a Ray task of one CPU; results land under ``root`` on the shared file system."""
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    task = ray.remote(num_cpus=1, max_retries=0)(run_job)
+    limit = workers or len(jobs) or 1
+    queue, running = list(jobs), dict[Any, Job]()
+    try:
+        while queue or running:
+            while queue and len(running) < limit:
+                job = queue.pop(0)
+                running[task.remote(job, root)] = job
+            ready, _ = ray.wait(list(running), num_returns=1)
+            job = running.pop(ready[0])
+            try:
+                yield ray.get(ready[0])
+            except ray.exceptions.RayError as error:  # the task's worker died
+                yield Outcome(job.name, "failed", error=str(error).splitlines()[0])
+    finally:
+        for reference in running:
+            ray.cancel(reference, force=True)
+        if started_here:
+            ray.shutdown()

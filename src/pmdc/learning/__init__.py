@@ -1,0 +1,17 @@
+"""Learning: the networks, the SAC learner and the PMDC dynamics ensemble.
+
+Nothing here knows about delays: :mod:`pmdc.correction` builds on the ensemble, and
+:mod:`pmdc.experiments` trains the learner.
+"""
+
+from pmdc.learning.dynamics import DynamicsConfig, EnsembleDivergence, EnsembleDynamics
+from pmdc.learning.sac import SAC, SAC_PRESETS, SACConfig
+
+__all__ = [
+    "SAC",
+    "SAC_PRESETS",
+    "DynamicsConfig",
+    "EnsembleDivergence",
+    "EnsembleDynamics",
+    "SACConfig",
+]

@@ -1,0 +1,52 @@
+import pytest
+
+from pmdc.experiments.blocks import blocks, copy_blocks, mark
+
+SOURCE = "\n".join(["# Report", *mark("a", ["new a"]), "between", *mark("b", ["new b", "b2"]), ""])
+
+
+def test_copy_blocks_replaces_each_named_block_and_nothing_else() -> None:
+    target = (
+        "top\n<!-- pmdc:b -->\nold b\n<!-- /pmdc:b -->\nmiddle\n<!-- pmdc:a -->\n<!-- /pmdc:a -->\n"
+    )
+    assert copy_blocks(SOURCE, target, "REPORT.md", "README.md") == (
+        "top\n<!-- pmdc:b -->\nnew b\nb2\n<!-- /pmdc:b -->\nmiddle\n"
+        "<!-- pmdc:a -->\nnew a\n<!-- /pmdc:a -->\n"
+    )
+
+
+def test_a_block_the_source_lacks_is_refused() -> None:
+    with pytest.raises(
+        ValueError, match=r"README.md: block\(s\) c are not in REPORT.md, which has: a, b"
+    ):
+        copy_blocks(SOURCE, "<!-- pmdc:c -->\n<!-- /pmdc:c -->\n", "REPORT.md", "README.md")
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("x\n<!-- pmdc:a -->\n", "README.md, line 2: block 'a' is never closed"),
+        ("<!-- pmdc:a -->\n<!-- pmdc:b -->\n", "line 2: block 'b' opens inside block 'a'"),
+        ("<!-- /pmdc:a -->\n", "line 1: block 'a' closes without being open"),
+        ("<!-- pmdc:a -->\n<!-- /pmdc:b -->\n", "line 2: block 'b' closes while block 'a' is open"),
+        ("x\n<!--pmdc:a-->\n", "line 2: '<!--pmdc:a-->' is not a block marker"),
+        (
+            "<!-- pmdc:a -->\n<!-- /pmdc:a -->\n<!-- pmdc:a -->\n",
+            "line 3: block 'a' appears twice",
+        ),
+    ],
+)
+def test_malformed_blocks_are_refused_with_their_line(text: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        blocks(text, "README.md")
+
+
+def test_line_ends_and_the_last_newline_are_kept() -> None:
+    target = "top\r\n<!-- pmdc:a -->\r\nold\r\n<!-- /pmdc:a -->\r\nend"
+    updated = copy_blocks(SOURCE, target, "REPORT.md", "README.md")
+    assert updated == "top\r\n<!-- pmdc:a -->\r\nnew a\r\n<!-- /pmdc:a -->\r\nend"
+
+
+def test_markers_in_fenced_code_or_inside_a_line_are_text() -> None:
+    text = "```\n<!-- pmdc:a -->\n```\nwrite `<!-- pmdc:b -->` to mark b\n"
+    assert blocks(text, "README.md") == {}

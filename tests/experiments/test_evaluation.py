@@ -1,0 +1,34 @@
+from pathlib import Path
+
+import numpy as np
+
+import pmdc
+from pmdc.experiments.evaluation import Evaluation, evaluate, evaluation_seed
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def test_the_evaluation_measures_at_the_environment_and_round_trips(tmp_path: Path) -> None:
+    env = pmdc.make_env(POINT_MASS, delay="paper-250-290", method="pmdc", seed=0)
+    action = np.array([0.5, -0.5])
+    evaluation = evaluate(env, lambda obs: action, episodes=2, seed=3)
+    assert env.learn  # the model was frozen during the evaluation only
+    assert evaluation.rewards.shape == (2, 50)  # environment steps, not the channel's extra ones
+    distance = np.linalg.norm(evaluation.remote_positions - evaluation.local_positions, axis=2)
+    np.testing.assert_allclose(-distance, evaluation.rewards)
+    evaluation.save(tmp_path / "evaluation.npz")
+    loaded = Evaluation.load(tmp_path / "evaluation.npz")
+    np.testing.assert_array_equal(loaded.rewards, evaluation.rewards)
+    assert evaluation.gains is not None and evaluation.gains.shape == (2, 50, 2)
+    np.testing.assert_array_equal(loaded.gains, evaluation.gains)  # type: ignore[arg-type]
+    bounds = env.unwrapped.gain_bounds
+    initial, chosen = bounds.gains_from_action(np.zeros(2)), bounds.gains_from_action(action)
+    np.testing.assert_allclose(evaluation.gains[:, :24], np.broadcast_to(initial, (2, 24, 2)))
+    np.testing.assert_allclose(evaluation.gains[:, 24:], np.broadcast_to(chosen, (2, 26, 2)))
+    assert loaded.best_episode() == int(np.argmax(evaluation.rewards.mean(axis=1)))
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_evaluation_seeds_are_held_out_and_repeatable() -> None:
+    assert evaluation_seed(0, 0) == evaluation_seed(0, 0)
+    assert evaluation_seed(0, 0) != evaluation_seed(1, 0) != evaluation_seed(0, 1)

@@ -1,0 +1,97 @@
+"""Grids as TOML files: the shipped ones, a user's, and every error a file can make."""
+
+from pathlib import Path
+
+import pytest
+
+from pmdc.cli import main
+from pmdc.experiments.grids import GRIDS, Grid, load_grid
+from pmdc.experiments.report import collect
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def test_the_shipped_grids_are_the_papers() -> None:
+    paper, quick = GRIDS["paper"], GRIDS["quick"]
+    assert paper.methods == ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp")
+    assert paper.delays == ("paper-90-130", "paper-170-210", "paper-250-290")
+    assert (paper.steps, paper.seeds, len(paper.pd_kp_grid)) == (80_000, 5, 12)
+    assert len(paper.jobs()) == 5 * (3 + 15 + 1)
+    assert (quick.steps, quick.seeds, quick.methods) == (3_000, 2, paper.methods)  # its base
+    assert load_grid("paper") is paper
+
+
+def test_a_users_grid_runs_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    grid = tmp_path / "lossy.toml"
+    grid.write_text(
+        'base = "quick"\n'
+        f'env_id = "{POINT_MASS}"\n'
+        'methods = ["sac", "pmdc"]\n'
+        "steps = 300\n"
+        "seeds = 1\n"
+        "eval_episodes = 1\n"
+        "delay_free_reference = false\n"
+        "pd_kp_grid = [60.0]\n"
+        "pd_kd_grid = [0.0]\n"
+        "pd_tuning_episodes = 1\n"
+        "[delays]\n"
+        'lossy = "preset=paper-90-130 observation_loss=0.1"\n'
+        '"paper-90-130" = "paper-90-130"\n'
+        "[overrides]\n"
+        'pmdc = ["pmdc.train_every=2"]\n'
+        '"sac/lossy" = ["sac.learning_starts=100"]\n'
+        "[labels]\n"
+        'lossy = "90-130, 10% loss"\n'
+    )
+    out = tmp_path / "sweep"
+    assert main(["reproduce", "--grid", str(grid), "--out", str(out), "--workers", "2"]) == 0
+    assert "6 of 6 runs finished" in capsys.readouterr().out
+    config = (out / "sac/lossy/seed-0/config.json").read_text()
+    assert '"delay": "action=8 observation=1-5 observation_loss=0.1"' in config
+    assert '"learning_starts": 100' in config
+    assert '"train_every": 2' in (out / "pmdc/lossy/seed-0/config.json").read_text()
+    report = (out / "REPORT.md").read_text()
+    assert "| method | 90-130, 10% loss | 90-130 ms |" in report  # its columns, labels, order
+    assert "The paper's Table II, as published" not in report  # only beside the paper's grid
+    assert "RTX 3080" not in report
+    grid_read, _, runs = collect(out)
+    assert grid_read.name == "lossy" and all(run.status == "finished" for run in runs)
+    assert {run.alpha for run in runs} == {8}
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("steps = [", "is not valid TOML"),
+        ("stepz = 3", "stepz is not a grid setting; valid ones: name, env_id, methods"),
+        ('methods = ["ppo"]', "methods must be a non-empty subset of"),
+        ("[delays]\nslow = 'action=fast'", "action delay must be steps"),
+        ('delays = ["my-delay"]', "'my-delay' is neither a preset"),
+        ("[delays]\n'a/b' = '8'", "must be a directory name"),
+        ("[overrides]\nsac = ['sac.tau=x']", "sac.tau must be a number, got 'x'"),
+        ("[overrides]\nppo = ['sac.tau=1']", "overrides key 'ppo' must be a method"),
+        ("[env]\ncontrol_period_ms = 3", "control_period_ms must be a multiple of the 2 ms"),
+        ('base = "nope.toml"', "grid must be one of"),
+    ],
+)
+def test_a_bad_grid_file_is_one_line_naming_the_file(
+    tmp_path: Path, text: str, message: str
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(ValueError) as caught:
+        load_grid(path)
+    assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_sweep_record_from_before_new_settings_is_the_same_grid(tmp_path: Path) -> None:
+    import json
+
+    record = {"grid": GRIDS["paper"].as_dict(), "seeds": 5}
+    for key in ("delay_specs", "env", "overrides", "labels"):
+        del record["grid"][key]
+    (tmp_path / "sweep.json").write_text(json.dumps(record))
+    from pmdc.experiments.sweep import prepare
+
+    assert len(prepare(GRIDS["paper"], tmp_path)) == 5 * 19
+    assert isinstance(Grid.from_dict(record["grid"]), Grid)

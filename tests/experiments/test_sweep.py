@@ -1,0 +1,299 @@
+import dataclasses
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from pmdc.cli import main
+from pmdc.experiments.blocks import blocks
+from pmdc.experiments.evaluation import Evaluation
+from pmdc.experiments.report import (
+    BLOCKS,
+    Run,
+    collect,
+    improvement_probability,
+    same_seed_wins,
+    write_report,
+)
+from pmdc.experiments.report.tables import _failed_episodes
+from pmdc.experiments.rundir import EVALUATION
+from pmdc.experiments.sweep import GRIDS, Grid, prepare, run_sweep
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def tiny(**overrides: object) -> Grid:
+    settings: dict[str, object] = {
+        "env_id": POINT_MASS,
+        "steps": 1_100,  # past the ensemble's start (1,000 transitions), for Fig. 2
+        "checkpoint_every": 550,
+        "eval_episodes": 2,
+        "seeds": 2,
+        "pd_kp_grid": (30.0, 60.0),
+        "pd_kd_grid": (0.0,),
+        "pd_tuning_episodes": 1,
+    }
+    return dataclasses.replace(GRIDS["quick"], **{**settings, **overrides})  # type: ignore[arg-type]
+
+
+def run_files(root: Path) -> dict[str, str]:
+    """Each run file a report reads, with its content (wall times left out)."""
+    files = {}
+    for path in sorted(root.rglob("*")):
+        if path.name == "metrics.csv":
+            files[str(path.relative_to(root))] = "".join(
+                ",".join(cell for k, cell in enumerate(line.split(",")) if k != 4)
+                for line in path.read_text().splitlines(keepends=True)
+            )
+        elif path.name in ("config.json", "evaluation.npz"):
+            files[str(path.relative_to(root))] = path.name
+        elif path.name == "summary.json":
+            summary = json.loads(path.read_text())
+            files[str(path.relative_to(root))] = str(summary["eval_reward_mean"])
+    return files
+
+
+def reproduce_command(out: Path, steps: int, workers: int) -> list[str]:
+    """``pmdc reproduce`` of the quick grid on the point mass, one seed, no report (last)."""
+    return [
+        sys.executable, "-m", "pmdc.cli", "reproduce", "--grid", "quick", "--env", POINT_MASS,
+        "--steps", str(steps), "--seeds", "1", "--workers", str(workers), "--out", str(out),
+        "--no-report",
+    ]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sweep")
+    outcomes = run_sweep(tiny(), out, workers=2)
+    assert {outcome.status for outcome in outcomes} == {"done"}
+    return out
+
+
+def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) -> None:
+    _, seeds, runs = collect(finished_sweep)
+    # 2 seeds x (3 PD rows + 5 methods x 3 delays + the delay-free SAC)
+    assert seeds == 2 and len(runs) == 2 * (3 + 15 + 1)
+    assert all(run.status == "finished" for run in runs)
+    report = write_report(finished_sweep).read_text()
+    assert "Not in the tables" not in report and "no run finished" not in report
+    for name in ("fig3_training.png", "fig3_trajectories.png", "fig2_variance.png"):
+        assert (finished_sweep / name).stat().st_size > 10_000
+        assert f"]({name})" in report
+    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "SAC", "fixed-gain PD, grid-tuned"):
+        assert f"| {label} | -0.0" in report
+    assert "ratio PMDC (SBSP) / SAC" in report
+    assert "**38 of 38 runs finished** (seeds 0, 1 complete)" in report
+    assert tuple(blocks(report, "REPORT.md")) == BLOCKS  # what --update can copy
+    assert "| PMDC (SBSP) > A-SAC | " in report and "(p = " in report and "; same seed " in report
+    failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
+    assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
+    seeds_table = report.split("<!-- pmdc:table-ii-seeds -->")[1].split("<!-- /pmdc:")[0]
+    assert seeds_table.count(", -0.0") == 19  # 19 finished cells, each with 2 seeds
+    assert "| SAC | -0.0" in seeds_table and seeds_table.rstrip().endswith("| – |")
+    gains = report.split("## Gains in the evaluation")[1].split("## ")[0]
+    for label in ("PMDC (SBSP)", "PMDC-ABSP", "A-SAC", "A-SAC, no ages", "SAC"):
+        assert re.search(rf"\| {re.escape(label)} \| Kp \d+\.\d ± \d+\.\d, Kd \d\.\d\d ± ", gains)
+    # past the delay's first alpha steps only the PD's own, constant gains apply
+    assert re.search(
+        r"\| fixed-gain PD, grid-tuned \| Kp (30|60)\.0 ± 0\.0, Kd 0\.00 ± 0\.00 \|", gains
+    )
+
+
+def test_the_report_leaves_out_gains_that_older_runs_did_not_record(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    old = tmp_path / "old"
+    shutil.copytree(finished_sweep, old)
+    for path in old.rglob(EVALUATION):
+        evaluation = Evaluation.load(path)
+        dataclasses.replace(evaluation, gains=None).save(path)
+    report = write_report(old).read_text()
+    assert "Gains in the evaluation" not in report and "| PMDC-ABSP | -0.0" in report
+
+
+def test_the_probability_of_improvement_and_its_exact_p_value() -> None:
+    assert improvement_probability([3.0, 4.0, 5.0], [0.0, 1.0, 2.0]) == pytest.approx((1.0, 0.1))
+    assert improvement_probability([0.0, 1.0, 2.0], [3.0, 4.0, 5.0]) == pytest.approx((0.0, 0.1))
+    probability, p_value = improvement_probability([1.0, 3.0], [2.0, 2.0])
+    assert probability == 0.5 and p_value == pytest.approx(1.0)
+
+
+def test_same_seed_wins_count_the_seeds_both_methods_have() -> None:
+    assert same_seed_wins({0: -1.0, 1: -2.0, 2: -3.0}, {0: -2.0, 1: -1.0}) == (1, 2)
+    assert same_seed_wins({0: -1.0}, {1: -2.0}) == (0, 0)
+    assert same_seed_wins({0: -1.0}, {0: -1.0}) == (0, 1)  # a tie is no win
+
+
+def test_a_failed_episode_is_one_far_over_its_runs_median(tmp_path: Path) -> None:
+    errors = [0.02] * 9 + [0.059]  # median 0.02: an episode over 0.06 has failed
+    metrics = [{"mean_tracking_error": str(e), "ensemble_variance": ""} for e in errors]
+    run = Run("sac", "none", 0, tmp_path, "finished", metrics=metrics)
+    assert _failed_episodes(run) == (0, 0.0)
+    metrics[-1] = {"mean_tracking_error": "0.061", "ensemble_variance": "2.5"}
+    assert _failed_episodes(run) == (1, 2.5)
+
+
+def test_report_update_copies_the_tables_into_a_readme(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(
+        "# Results\n\n<!-- pmdc:summary -->\nstale\n<!-- /pmdc:summary -->\n\nprose\n"
+        "<!-- pmdc:table-ii -->\n<!-- /pmdc:table-ii -->\nend\n"
+    )
+    assert main(["report", str(finished_sweep), "--update", str(readme)]) == 0
+    text = readme.read_text()
+    report = (finished_sweep / "REPORT.md").read_text()
+    assert text.startswith("# Results\n\n<!-- pmdc:summary -->\n**38 of 38 runs finished**")
+    assert "stale" not in text and "\nprose\n" in text and text.endswith("-->\nend\n")
+    table = report.split("<!-- pmdc:table-ii -->")[1].split("<!-- /pmdc:table-ii -->")[0]
+    assert "| PMDC (SBSP) | -0.0" in table and table in text
+
+
+def test_report_update_refuses_a_block_the_report_lacks_before_writing(
+    finished_sweep: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = tmp_path / "sweep"
+    shutil.copytree(finished_sweep, sweep, ignore=shutil.ignore_patterns("REPORT.md", "*.png"))
+    readme = tmp_path / "README.md"
+    readme.write_text("<!-- pmdc:table-iii -->\n<!-- /pmdc:table-iii -->\n")
+    assert main(["report", str(sweep), "--update", str(readme)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--update {readme}: block(s) table-iii are not among" in err
+    assert err.endswith(", ".join(BLOCKS) + "\n") and "table-ii-policy" in err
+    readme.write_text("no blocks here\n")
+    assert main(["report", str(sweep), "--update", str(readme)]) == 2
+    assert "the file has no block to update" in capsys.readouterr().err
+    assert main(["report", str(sweep), "--update", str(tmp_path)]) == 2
+    assert f"--update {tmp_path}: not a file" in capsys.readouterr().err
+    assert not (sweep / "REPORT.md").exists()
+
+
+def test_a_second_run_skips_every_finished_run(finished_sweep: Path) -> None:
+    before = run_files(finished_sweep)
+    outcomes = run_sweep(tiny(), finished_sweep, workers=2)
+    assert {outcome.status for outcome in outcomes} == {"skipped"}
+    assert run_files(finished_sweep) == before
+
+
+def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -> None:
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    (partial / "sweep.json").write_text((finished_sweep / "sweep.json").read_text())
+    for run in ("sac/paper-90-130/seed-0", "pmdc/paper-250-290/seed-1"):
+        source, target = finished_sweep / run, partial / run
+        target.mkdir(parents=True)
+        for name in ("config.json", "metrics.csv", "summary.json", "evaluation.npz"):
+            (target / name).write_bytes((source / name).read_bytes())
+    (partial / "asac/paper-90-130/seed-0").mkdir(parents=True)
+    (partial / "asac/paper-90-130/seed-0/config.json").write_text("{}")
+    report = write_report(partial).read_text()
+    assert "**2 of 38 runs finished** (no seed complete)" in report
+    assert "- `asac/paper-90-130/seed-0`: unfinished (0 steps so far)" in report
+    assert "- `pmdc-absp/paper-250-290/seed-1`: missing" in report
+    assert "(1/2 seeds)" in report and "no run finished" in report
+
+
+def test_errors_come_before_any_work(finished_sweep: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"holds a sweep of another grid \(differs in steps"):
+        prepare(tiny(steps=240), finished_sweep)
+    (tmp_path / "stray.txt").write_text("not a sweep")
+    with pytest.raises(ValueError, match="is not a pmdc sweep directory"):
+        prepare(tiny(), tmp_path)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        run_sweep(tiny(), tmp_path / "new", backend="slurm")
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        run_sweep(tiny(), tmp_path / "new", workers=0)
+    with pytest.raises(ValueError, match="methods must be a non-empty subset"):
+        tiny(methods=("ppo",))
+    with pytest.raises(ValueError, match="not a sweep directory"):
+        write_report(tmp_path)
+    assert not (tmp_path / "new").exists()
+
+
+def test_more_seeds_extend_a_sweep(finished_sweep: Path, tmp_path: Path) -> None:
+    jobs = prepare(tiny(), tmp_path / "more", seeds=3)
+    assert len(jobs) == 3 * 19
+    assert json.loads((tmp_path / "more" / "sweep.json").read_text())["seeds"] == 3
+
+
+def test_a_killed_sweep_loses_no_finished_run(tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    command = reproduce_command(out, steps=400, workers=1)
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 120
+    while len(list(out.glob("*/*/*/summary.json"))) < 5:  # the three PD rows and two runs
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.1)
+    process.send_signal(signal.SIGKILL)  # the harshest: no handler runs in the sweep
+    process.wait()
+    time.sleep(3.0)  # the orphaned worker notices within a second that its parent is gone
+    sizes = {path: path.stat().st_size for path in out.rglob("*") if path.is_file()}
+    time.sleep(2.0)
+    assert {path: path.stat().st_size for path in out.rglob("*") if path.is_file()} == sizes
+    finished = {path: path.read_text() for path in out.glob("*/*/*/summary.json")}
+    assert len(finished) >= 5
+
+    rerun = subprocess.run(command[:-1], capture_output=True, text=True, check=True)
+    skipped = [line for line in rerun.stdout.splitlines() if line.strip().startswith("skipped")]
+    assert len(skipped) == len(finished)
+    for path, text in finished.items():
+        assert path.read_text() == text  # not recomputed
+    _, _, runs = collect(out)
+    assert all(run.status == "finished" for run in runs)
+    assert "Not in the tables" not in write_report(out).read_text()
+
+
+def test_a_terminated_sweep_stops_its_workers(tmp_path: Path) -> None:
+    out = tmp_path / "terminated"
+    command = reproduce_command(out, steps=2000, workers=2)
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("sac/*/*/metrics.csv")):
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.1)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 143  # 128 + SIGTERM, as the shell reports it
+    assert "rerun the same command to continue" in stderr
+    sizes = {path: path.stat().st_size for path in out.rglob("*") if path.is_file()}
+    time.sleep(2.0)  # a worker still alive would go on writing its metrics
+    assert {path: path.stat().st_size for path in out.rglob("*") if path.is_file()} == sizes
+
+
+def test_the_ray_backend_writes_what_the_local_one_does(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    grid = tiny(seeds=1, delays=("paper-90-130",), methods=("sac", "pmdc"))
+    run_sweep(grid, tmp_path / "local", workers=2)
+    temporary = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # Ray's socket paths must be short
+    old_home = os.environ.get("HOME")
+    os.environ["HOME"] = temporary
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temporary, log_to_driver=False)
+        outcomes = run_sweep(grid, tmp_path / "ray", backend="ray")
+    finally:
+        ray.shutdown()
+        if old_home is not None:
+            os.environ["HOME"] = old_home
+    assert {outcome.status for outcome in outcomes} == {"done"}
+    local, remote = run_files(tmp_path / "local"), run_files(tmp_path / "ray")
+    assert local == remote and len(local) == 3 + 3 * 4  # PD: no metrics.csv
+
+
+def test_two_sweeps_cannot_share_a_directory(finished_sweep: Path) -> None:
+    import fcntl
+
+    with (finished_sweep / ".lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(ValueError, match="is in use by another pmdc reproduce"):
+            run_sweep(tiny(), finished_sweep)
+    assert {outcome.status for outcome in run_sweep(tiny(), finished_sweep)} == {"skipped"}

@@ -1,0 +1,59 @@
+import io
+
+import numpy as np
+import torch
+
+from pmdc.learning.sac import SAC, SACConfig
+
+SMALL = SACConfig(hidden=(32, 32), learning_starts=64, batch_size=64, buffer_size=1_000)
+
+
+def bandit_agent(seed: int = 0) -> SAC:
+    """One-step episodes with reward -(a - 0.5)^2: the best action is 0.5."""
+    agent = SAC(1, 1, SMALL, seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(500):
+        action = rng.uniform(-1.0, 1.0, size=1)
+        reward = -float((action[0] - 0.5) ** 2)
+        agent.buffer.add(np.ones(1), action, reward, np.ones(1), True)
+    return agent
+
+
+def test_actions_lie_in_the_box_and_the_deterministic_one_repeats() -> None:
+    agent = SAC(4, 2, SMALL, seed=0)
+    observation = np.linspace(-1.0, 1.0, 4)
+    samples = np.array([agent.act(observation) for _ in range(200)])
+    assert samples.shape == (200, 2) and np.all(np.abs(samples) <= 1.0)
+    assert samples.std(axis=0).min() > 0.1  # a fresh policy explores
+    assert np.array_equal(agent.act(observation, True), agent.act(observation, True))
+
+
+def test_sac_learns_the_best_action_of_a_bandit() -> None:
+    agent = bandit_agent()
+    before = abs(agent.act(np.ones(1), deterministic=True)[0] - 0.5)
+    for _ in range(1_500):
+        agent.update()
+    after = abs(agent.act(np.ones(1), deterministic=True)[0] - 0.5)
+    assert before > 0.3 and after < 0.15  # the entropy bonus keeps it a little short of 0.5
+
+
+def test_the_target_critics_follow_by_tau() -> None:
+    agent = bandit_agent()
+    target = [p.clone() for p in agent.target_critics.parameters()]
+    agent.update()
+    for old, new, online in zip(
+        target, agent.target_critics.parameters(), agent.critics.parameters(), strict=True
+    ):
+        torch.testing.assert_close(new, old + SMALL.tau * (online - old))
+
+
+def test_a_restored_agent_continues_exactly() -> None:
+    original, copy = bandit_agent(seed=0), bandit_agent(seed=1)
+    for _ in range(5):
+        original.update()
+    checkpoint = io.BytesIO()  # as checkpoints do: state_dict() shares the live tensors
+    torch.save(original.state_dict(), checkpoint)
+    checkpoint.seek(0)
+    copy.load_state_dict(torch.load(checkpoint, weights_only=False))
+    assert [original.update() for _ in range(3)] == [copy.update() for _ in range(3)]
+    assert np.array_equal(original.act(np.ones(1)), copy.act(np.ones(1)))
