@@ -32,6 +32,8 @@ from pmdc.learning.sac import SAC_PRESETS
 from pmdc.make import METHODS
 from pmdc.validation import check_integer, check_seed
 
+#: The system of eval and tune-pd unless --env says otherwise.
+DEFAULT_ENV = "pmdc/LocalRemotePush-v0"
 #: Held-out seeds for the evaluation after tuning start here, away from the tuning seeds.
 HELD_OUT_SEED = 10_000
 
@@ -117,9 +119,9 @@ def _describe(result: TrackingResult) -> str:
 def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--env",
-        default="pmdc/LocalRemotePush-v0",
+        default=None,
         choices=pmdc.ENV_IDS,
-        help="the local-remote system (default: %(default)s)",
+        help=f"the local-remote system (default: {DEFAULT_ENV}; for --run, its own)",
     )
     parser.add_argument(
         "--control-period-ms",
@@ -301,7 +303,8 @@ def _train(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         parallel_env=args.parallel_env,
     ).overridden([*overrides, f"run.delay={_delay_spec(args).text}"])
-    if args.resume and not (Path(args.out) / CHECKPOINT).is_file():
+    finished = (Path(args.out) / "summary.json").is_file()
+    if args.resume and not finished and not (Path(args.out) / CHECKPOINT).is_file():
         print(f"pmdc train: no checkpoint in {args.out}; starting from step 0", file=sys.stderr)
     try:
         summary = train(config, args.out, resume=args.resume, progress=args.progress)
@@ -403,7 +406,12 @@ def _eval(args: argparse.Namespace) -> int:
     if args.kp is None or args.kd is None:
         raise ValueError("eval needs --kp and --kd (a fixed-gain PD) or --run DIR (a policy)")
     result = evaluate_fixed_gains(
-        args.env, args.kp, args.kd, episodes=args.episodes, seed=args.seed, **_run_settings(args)
+        args.env or DEFAULT_ENV,
+        args.kp,
+        args.kd,
+        episodes=args.episodes,
+        seed=args.seed,
+        **_run_settings(args),
     )
     print(_delay_line(_delay_spec(args), _period(args)))
     print(_describe(result))
@@ -417,6 +425,8 @@ def _eval_run(args: argparse.Namespace) -> int:
     check_integer("--episodes", args.episodes, minimum=1)
     check_seed("--seed", args.seed)
     run = load_run(args.run)
+    if args.env is not None and args.env != run.config.env_id:
+        raise ValueError(f"--env {args.env}: the run in {args.run} is of {run.config.env_id}")
     spec = _delay_spec(args, default=run.config.delay)
     overrides = {} if args.control_period_ms is None else {"control_period_ms": _period(args)}
     env = run.make_env(delay=spec, **overrides)
@@ -429,8 +439,9 @@ def _eval_run(args: argparse.Namespace) -> int:
     print(
         f"{run.config.method} trained under {run.config.delay} ({args.run}): tracking error "
         f"{result.mean_error:.4f} ± {result.std_error:.4f} m per step over {result.episodes} "
-        f"episodes (operator success {result.operator_success:.0%}); mean applied gains "
-        f"Kp={result.kp:.1f} Kd={result.kd:.2f}"
+        f"episodes (operator success {result.operator_success:.0%}); mean gains applied over "
+        f"all steps, the channel's initial action's included: Kp={result.kp:.1f} "
+        f"Kd={result.kd:.2f}"
     )
     return 0
 
@@ -439,7 +450,7 @@ def _tune_pd(args: argparse.Namespace) -> int:
     if args.eval_episodes < 1:
         raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
     results = tune_fixed_gains(
-        args.env,
+        args.env or DEFAULT_ENV,
         args.kp_grid,
         args.kd_grid,
         episodes=args.episodes,
@@ -447,12 +458,12 @@ def _tune_pd(args: argparse.Namespace) -> int:
         **_run_settings(args),
     )
     print(_delay_line(_delay_spec(args), _period(args)))
-    print(f"{args.env}: {len(results)} fixed-gain PD controllers, best first")
+    print(f"{args.env or DEFAULT_ENV}: {len(results)} fixed-gain PD controllers, best first")
     for result in results[:5]:
         print("  " + _describe(result))
     best = results[0]
     held_out = evaluate_fixed_gains(
-        args.env,
+        args.env or DEFAULT_ENV,
         best.kp,
         best.kd,
         episodes=args.eval_episodes,

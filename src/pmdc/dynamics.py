@@ -1,7 +1,3 @@
-"""The old name of :mod:`pmdc.learning.dynamics`, which the README once showed."""
+"""The old name of :mod:`pmdc.learning.dynamics`: every public name still works."""
 
-import sys
-
-from pmdc.learning import dynamics
-
-sys.modules[__name__] = dynamics
+from pmdc.learning.dynamics import *  # noqa: F403

@@ -12,7 +12,8 @@ import os
 from pathlib import Path
 
 
-def _is_number(text: str) -> bool:
+def is_number(text: str) -> bool:
+    """Whether ``text`` reads as a float."""
     try:
         float(text)
     except ValueError:
@@ -44,12 +45,12 @@ def read_number_rows(path: str | os.PathLike[str], what: str) -> list[list[float
         for number, line in enumerate(text.splitlines(), start=1)
     ]
     lines = [(number, fields) for number, fields in lines if fields]
-    if lines and not any(_is_number(field) for field in lines[0][1]):
+    if lines and not any(is_number(field) for field in lines[0][1]):
         lines = lines[1:]  # an all-text header
     rows = []
     for number, fields in lines:
         for field in fields:
-            if not _is_number(field):
+            if not is_number(field):
                 raise ValueError(
                     f"{what} {str(path)!r} line {number}: {field!r} is not a number (only a "
                     "first line of text alone is taken as a header)"

@@ -1,7 +1,3 @@
-"""The old name of :mod:`pmdc.experiments.parallel`, which the README once showed."""
+"""The old name of :mod:`pmdc.experiments.parallel`: every public name still works."""
 
-import sys
-
-from pmdc.experiments import parallel
-
-sys.modules[__name__] = parallel
+from pmdc.experiments.parallel import *  # noqa: F403

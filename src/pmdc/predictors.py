@@ -1,7 +1,3 @@
-"""The old name of :mod:`pmdc.correction.predictors`, which the README once showed."""
+"""The old name of :mod:`pmdc.correction.predictors`: every public name still works."""
 
-import sys
-
-from pmdc.correction import predictors
-
-sys.modules[__name__] = predictors
+from pmdc.correction.predictors import *  # noqa: F403

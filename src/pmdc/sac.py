@@ -1,7 +1,3 @@
-"""The old name of :mod:`pmdc.learning.sac`, which the README once showed."""
+"""The old name of :mod:`pmdc.learning.sac`: every public name still works."""
 
-import sys
-
-from pmdc.learning import sac
-
-sys.modules[__name__] = sac
+from pmdc.learning.sac import *  # noqa: F403

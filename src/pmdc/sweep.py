@@ -1,7 +1,3 @@
-"""The old name of :mod:`pmdc.experiments.sweep`, which the README once showed."""
+"""The old name of :mod:`pmdc.experiments.sweep`: every public name still works."""
 
-import sys
-
-from pmdc.experiments import sweep
-
-sys.modules[__name__] = sweep
+from pmdc.experiments.sweep import *  # noqa: F403

@@ -1,7 +1,3 @@
-"""The old name of :mod:`pmdc.experiments.train`, which the README once showed."""
+"""The old name of :mod:`pmdc.experiments.train`: every public name still works."""
 
-import sys
-
-from pmdc.experiments import train
-
-sys.modules[__name__] = train
+from pmdc.experiments.train import *  # noqa: F403

@@ -1,7 +1,3 @@
-"""The old name of :mod:`pmdc.correction.wrappers`, which the README once showed."""
+"""The old name of :mod:`pmdc.correction.wrappers`: every public name still works."""
 
-import sys
-
-from pmdc.correction import wrappers
-
-sys.modules[__name__] = wrappers
+from pmdc.correction.wrappers import *  # noqa: F403

@@ -96,3 +96,15 @@ def test_what_needs_the_period_is_refused_at_it(text: str, message: str) -> None
     with pytest.raises((ValueError, FileNotFoundError)) as caught:
         parse_delay(text).distributions(40)
     assert message in str(caught.value)
+
+
+def test_losses_and_trace_paths_read_back_exactly(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    spec = parse_delay("action=8 observation=1-5 observation_loss=0.1234567")
+    assert parse_delay(spec.text).observation_loss == 0.1234567
+    assert parse_delay("action=0 observation=0 action_loss=0.9999999").action_loss == 0.9999999
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "t.csv").write_text("40\n")
+    relative = parse_delay("action=trace:t.csv observation=1")
+    assert relative.action == f"trace:{tmp_path / 't.csv'}"  # the same file from anywhere
+    with pytest.raises(ValueError, match="trace path must not contain spaces"):
+        PRESETS["none"].replaced(action="trace:my file.csv")  # --action-delay's way in

@@ -278,3 +278,21 @@ def test_a_temporary_left_by_a_killed_write_is_removed_by_the_next_trainer(
     stale.write_bytes(b"cut short by kill -9")
     train(quick(steps=200), run, resume=True, progress=False)
     assert not list(run.rglob("*.tmp"))
+
+
+def test_a_run_that_cannot_be_built_writes_nothing(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="needs a constant, lossless action delay"):
+        quick(method="pmdc", delay="action=8-12 observation=1")
+    run = tmp_path / "run"
+    with pytest.raises((ValueError, FileNotFoundError)):
+        train(quick().overridden(["env.operator=/no/such.csv"]), run, progress=False)
+    assert not run.exists()
+
+
+def test_a_finished_run_without_its_checkpoint_is_not_extended(tmp_path: Path) -> None:
+    run = _finished_run(tmp_path)
+    (run / "checkpoints" / "latest.pt").unlink()  # as `make results` leaves a run
+    files = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+    with pytest.raises(ValueError, match="has no checkpoint to go on from to 600"):
+        train(quick(steps=600), run, resume=True, progress=False)
+    assert {path: path.read_bytes() for path in files} == files

@@ -95,3 +95,18 @@ def test_a_sweep_record_from_before_new_settings_is_the_same_grid(tmp_path: Path
 
     assert len(prepare(GRIDS["paper"], tmp_path)) == 5 * 19
     assert isinstance(Grid.from_dict(record["grid"]), Grid)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('methods = ["sac", "sac"]', "methods must not repeat, got sac twice"),
+        ('delays = ["none"]', "must not hold 'none' while delay_free_reference is on"),
+        ("[overrides]\nsac = ['run.delay=none']", "give delays in the grid's delays table"),
+    ],
+)
+def test_a_grid_runs_each_cell_once(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "twice.toml"
+    path.write_text('base = "quick"\n' + text + "\n")
+    with pytest.raises(ValueError, match=message):
+        load_grid(path)

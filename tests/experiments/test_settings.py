@@ -86,3 +86,8 @@ def test_resume_refuses_a_changed_setting_and_names_it(tmp_path: Path) -> None:
     ):
         train(changed, tmp_path / "run", resume=True, progress=False)
     train(config.overridden(["run.steps=200"]), tmp_path / "run", resume=True, progress=False)
+
+
+def test_a_preset_goes_first_so_sac_overrides_stay() -> None:
+    config = base().overridden(["sac.tau=0.01", "run.preset=paper"])
+    assert config.sac.tau == 0.01 and config.sac.learning_starts == SACConfig().learning_starts

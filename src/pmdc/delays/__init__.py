@@ -10,7 +10,7 @@ from pmdc.delays.distributions import (
     TraceDelay,
     UniformDelay,
 )
-from pmdc.delays.presets import PRESETS, DelayPreset, describe_preset, get_preset
+from pmdc.delays.presets import PRESETS, describe_preset, get_preset
 from pmdc.delays.spec import DelaySpec, parse_delay
 from pmdc.delays.views import (
     ActionHistoryObservation,
@@ -28,7 +28,6 @@ __all__ = [
     "ConstantDelay",
     "DelayAgeObservation",
     "DelayDistribution",
-    "DelayPreset",
     "DelaySpec",
     "EmpiricalDelay",
     "RandomDelay",

@@ -8,9 +8,6 @@ from __future__ import annotations
 
 from pmdc.delays.spec import DelaySpec
 
-#: The former name of a preset's type, kept for code that imports it.
-DelayPreset = DelaySpec
-
 PRESETS: dict[str, DelaySpec] = {
     spec.name: spec
     for spec in (

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from pmdc.delays.distributions import (
@@ -72,7 +73,11 @@ class DelaySpec:
 
     def __post_init__(self) -> None:
         for direction in ("action", "observation"):
-            _check_direction(f"{direction} delay", getattr(self, direction))
+            text = getattr(self, direction)
+            _check_direction(f"{direction} delay", text)
+            if text.startswith("trace:"):  # absolute: the same file from any directory
+                path = Path(text.removeprefix("trace:")).expanduser()
+                object.__setattr__(self, direction, f"trace:{path.absolute()}")
         for key in ("action_loss", "observation_loss"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -98,7 +103,7 @@ class DelaySpec:
             return self.name
         words = [f"action={self.action}", f"observation={self.observation}"]
         words += [
-            f"{key}={getattr(self, key):g}"
+            f"{key}={float(getattr(self, key))!r}"  # repr: the shortest text that reads back exact
             for key in ("action_loss", "observation_loss")
             if getattr(self, key)
         ]
@@ -149,7 +154,7 @@ class DelaySpec:
             kind += {EmpiricalDelay: "empirical", TraceDelay: "trace"}.get(type(distribution), "")
             parts.append(f"{label} {steps} steps ({ms} ms{',' + kind if kind else ''})")
         losses = [
-            f"{key.split('_')[0]} loss {getattr(self, key):.0%}"
+            f"{key.split('_')[0]} loss {100 * getattr(self, key):g}%"
             for key in ("action_loss", "observation_loss")
             if getattr(self, key)
         ]
@@ -161,7 +166,11 @@ def _check_direction(name: str, text: str) -> None:
     """Refuse a direction that has none of :data:`DIRECTION_FORMS` (before any file is read)."""
     if not isinstance(text, str):
         raise ValueError(f"{name} must be text, one of {DIRECTION_FORMS}; got {text!r}")
-    if text == "wifi" or _SINGLE.match(text) or (text.startswith("trace:") and len(text) > 6):
+    if text.startswith("trace:") and len(text) > 6:
+        if any(character.isspace() for character in text):
+            raise ValueError(f"{name} trace path must not contain spaces, got {text!r}")
+        return
+    if text == "wifi" or _SINGLE.match(text):
         return
     match = _RANGE.match(text)
     if match and match.group(1).endswith("ms") == match.group(2).endswith("ms"):

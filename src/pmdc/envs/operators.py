@@ -198,6 +198,8 @@ class TrajectoryOperator:
             actions = np.load(path)
         elif path.suffix == ".csv":
             rows = read_number_rows(path, "operator trajectory file")
+            if not rows:
+                raise ValueError(f"operator trajectory file {str(path)!r} holds no action")
             if len({len(row) for row in rows}) > 1:
                 raise ValueError(
                     f"operator trajectory file {str(path)!r}: every row must hold one action "

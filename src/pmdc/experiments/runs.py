@@ -3,7 +3,7 @@
 Example:
     >>> import pmdc  # doctest: +SKIP
     >>> run = pmdc.load_run("runs/paper/pmdc/paper-90-130/seed-0")  # doctest: +SKIP
-    >>> env = run.make_env(delay="paper-250-290")  # the same policy under another delay
+    >>> env = run.make_env(delay="paper-250-290")  # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ class TrainedRun:
             raise ValueError(
                 f"the policy of {str(self.directory)!r} reads {self.agent.obs_dim} inputs, but "
                 f"{config.method}'s view under {spec.text!r} has {size}: a view that carries the "
-                "delay's actions changes size with it"
+                "delay's actions or ages changes size with the delay specification"
             )
         if self.dynamics is not None:
             env.model.load_state_dict(self.dynamics)  # type: ignore[attr-defined]

@@ -188,8 +188,8 @@ def run_sweep(
     _check_directory(grid, out)  # before anything is written; again under the lock
     out.mkdir(parents=True, exist_ok=True)
     with _sweep_lock(out):
-        for temporary in out.glob("*.tmp"):  # the sweep's own (its runs clean their own)
-            temporary.unlink(missing_ok=True)
+        # The sweep's own (a report's are its own business, its runs clean theirs).
+        (out / f"{SWEEP_FILE}.tmp").unlink(missing_ok=True)
         jobs = prepare(grid, out, seeds)
         return _run_jobs(jobs, str(out.resolve()), backend, workers, address, on_outcome)
 
@@ -292,8 +292,17 @@ def _run_local(
     (killed, out of memory) is a failed job, recorded in its run's ``error.txt``.
     """
     context = multiprocessing.get_context("forkserver")
-    # Workers run the code loaded when the sweep began, even if the files change meanwhile.
-    context.set_forkserver_preload(["pmdc.experiments.sweep"])
+    # Workers run the code the forkserver loaded when the sweep began: the modules a job needs
+    # are loaded here, so that editing the files meanwhile does not mix versions.
+    context.set_forkserver_preload(
+        [
+            "pmdc.experiments.sweep",
+            "pmdc.correction.wrappers",
+            "pmdc.envs.local_remote",
+            "pmdc.envs.point_mass",
+            "torch.utils.tensorboard",
+        ]
+    )
     limit = workers or len(os.sched_getaffinity(0))
     lifeline, lifeline_end = context.Pipe(duplex=False)  # the sweep keeps the only writing end
     queue = list(jobs)

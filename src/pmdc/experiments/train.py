@@ -26,6 +26,7 @@ import csv
 import dataclasses
 import json
 import os
+import shutil
 import sys
 import threading
 import time
@@ -67,6 +68,7 @@ from pmdc.experiments.settings import (
 from pmdc.learning.dynamics import EnsembleDivergence, EnsembleDynamics
 from pmdc.learning.sac import SAC, SAC_PRESETS, SACConfig
 from pmdc.make import METHODS, make_env
+from pmdc.numbers_csv import is_number
 from pmdc.validation import check_integer, check_seed
 
 #: Settings a resumed run may change: they do not alter what is learnt.
@@ -134,7 +136,14 @@ class RunConfig:
         # Stored in its canonical text; checked at the system's period before any work.
         substeps_for(self.env.control_period_ms)
         spec = parse_delay(self.delay)
-        spec.distributions(self.env.control_period_ms)
+        action, _ = spec.distributions(self.env.control_period_ms)
+        if self.method.startswith("pmdc") and (
+            action.min_steps != action.max_steps or spec.action_loss > 0
+        ):
+            raise ValueError(
+                f"method {self.method!r} needs a constant, lossless action delay (its predictor "
+                f"looks a fixed alpha steps ahead), got delay {spec.text!r}"
+            )
         object.__setattr__(self, "delay", spec.text)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
@@ -155,8 +164,10 @@ class RunConfig:
             key for key in setting_keys(self) if key.split(".")[0] in ("env", "sac", "pmdc")
         ]
         config = self
-        for assignment in assignments:
-            key, text = parse_assignment(assignment)
+        parsed = [parse_assignment(assignment) for assignment in assignments]
+        # A preset brings its own SAC settings: it goes first, so sac.* overrides stay.
+        parsed.sort(key=lambda pair: pair[0] != "run.preset")
+        for key, text in parsed:
             path = key.removeprefix("run.") if key.startswith("run.") else key
             if (key.startswith("run.") and path not in own) or (
                 not key.startswith("run.") and key.split(".")[0] not in ("env", "sac", "pmdc")
@@ -202,10 +213,12 @@ def _prepare(config: RunConfig, out: Path, *, resume: bool, load: bool) -> dict[
             raise ValueError(
                 f"out {str(out)!r} already holds a run; pass resume=True (--resume) to continue it"
             )
+        if not isinstance(saved, dict):
+            raise ValueError(f"{str(config_path)!r} is not a run's configuration (a JSON object)")
         current = _flat(json.loads(json.dumps(config.as_dict())))  # tuples as JSON lists
         # A setting added since the run began has its default there.
         defaults = _flat(json.loads(json.dumps(RunConfig().as_dict())))
-        saved = _flat(saved) if isinstance(saved, dict) else {}
+        saved = _flat(saved)
         saved = {**{key: defaults[key] for key in current if key not in saved}, **saved}
         mismatched = {
             key: (saved[key], value)
@@ -287,7 +300,7 @@ def _check_metrics(path: Path, checkpoint: dict[str, Any] | None) -> None:
     episodes = checkpoint["episode"]
     covered = rows[1 : episodes + 1]
     for number, row in enumerate(covered, start=2):
-        if len(row) != len(METRIC_COLUMNS) or not all(_is_number(field) for field in row[:5]):
+        if len(row) != len(METRIC_COLUMNS) or not all(is_number(field) for field in row[:5]):
             raise ValueError(_metrics_mismatch(path, f"line {number} is damaged", checkpoint))
     if len(covered) < episodes:
         raise ValueError(_metrics_mismatch(path, f"holds {len(covered)} episodes", checkpoint))
@@ -305,14 +318,6 @@ def _metrics_mismatch(path: Path, problem: str, checkpoint: dict[str, Any]) -> s
         f"and {checkpoint['steps']} steps: the run's records are damaged; start it over in a "
         "new --out"
     )
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def train(
@@ -333,40 +338,57 @@ def train(
     if config.parallel_env:
         check_can_start()
     _prepare(config, out, resume=resume, load=False)  # every check before the first write
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    with exclusive(out):
-        remove_temporaries(out)  # left by a write killed outright; nobody else writes now
-        checkpoint = _prepare(config, out, resume=resume, load=True)
-        _check_metrics(out / METRICS, checkpoint)
-        finished = _finished_summary(out, config)
-        if finished is not None:
-            return finished
-        torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
-        torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
+    try:
+        with exclusive(out):
+            return _train_held(config, out, resume, progress)
+    except BaseException:
+        if created and [path.name for path in out.iterdir()] == [LOCK]:
+            shutil.rmtree(out)  # refused before its first file: leave nothing behind
+        raise
+
+
+def _train_held(
+    config: RunConfig, out: Path, resume: bool, progress: bool | None
+) -> dict[str, Any]:
+    """:func:`train`'s work, in a run directory this process holds."""
+    remove_temporaries(out)  # left by a write killed outright; nobody else writes now
+    checkpoint = _prepare(config, out, resume=resume, load=True)
+    _check_metrics(out / METRICS, checkpoint)
+    finished = _finished_summary(out, config, checkpoint)
+    if finished is not None:
+        return finished
+    torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
+    torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
+    build = EnvProcess if config.parallel_env else make_env
+    env = build(  # before the first write: a system or view that cannot be built writes nothing
+        config.env_id,
+        delay=config.delay,
+        method=config.method,
+        seed=config.seed,
+        pmdc_kwargs=config.pmdc.kwargs(),
+        **config.env.kwargs(),
+    )
+    try:
         (out / SUMMARY).unlink(missing_ok=True)  # a finished run extended is unfinished again
         atomic_write_json(out / CONFIG, config.as_dict())  # first: the directory is now a run's
         (out / CHECKPOINT).parent.mkdir(exist_ok=True)
-
-        build = EnvProcess if config.parallel_env else make_env
-        env = build(
-            config.env_id,
-            delay=config.delay,
-            method=config.method,
-            seed=config.seed,
-            pmdc_kwargs=config.pmdc.kwargs(),
-            **config.env.kwargs(),
-        )
-        try:
-            return _train(config, out, checkpoint, env, progress)
-        finally:
-            env.close()
+        return _train(config, out, checkpoint, env, progress)
+    finally:
+        env.close()
 
 
-def _finished_summary(out: Path, config: RunConfig) -> dict[str, Any] | None:
+def _finished_summary(
+    out: Path, config: RunConfig, checkpoint: dict[str, Any] | None
+) -> dict[str, Any] | None:
     """The summary of a run already finished with at least ``config.steps``; else ``None``.
 
     Resuming such a run changes nothing: no re-evaluation, no new ``config.json``. A finished
     run resumed with more steps goes on training from its final checkpoint.
+
+    Raises:
+        ValueError: for a damaged summary, or a finished run to extend without its checkpoint.
     """
     if not (out / SUMMARY).is_file():
         return None
@@ -378,6 +400,12 @@ def _finished_summary(out: Path, config: RunConfig) -> dict[str, Any] | None:
         )
     if summary["steps"] >= config.steps:
         return summary
+    if checkpoint is None:
+        raise ValueError(
+            f"the run in {str(out)!r} finished at {summary['steps']} steps and has no checkpoint "
+            f"to go on from to {config.steps} (`make results` leaves checkpoints out); train "
+            "it into a new --out"
+        )
     return None
 
 
@@ -478,9 +506,9 @@ class _EventWriter:
         from torch.utils.tensorboard import SummaryWriter
 
         self.folder = folder
-        self._hook = threading.excepthook
-        threading.excepthook = self._quiet
         self._writer = self._guarded(SummaryWriter, str(folder), purge_step=purge_step)
+        self._hook = threading.excepthook  # after: a writer that fails to start changes nothing
+        threading.excepthook = self._quiet
 
     def _quiet(self, args: threading.ExceptHookArgs) -> None:
         if type(args.thread).__name__ != "_AsyncWriterThread":

@@ -27,11 +27,12 @@ from pmdc.learning.nets import BatchedMLP
 #: Floor on the normalisers' standard deviation, in the state's units (m, m/s).
 MIN_STD = 1e-4
 #: A prediction whose normalised input or output is further than this many standard deviations
-#: from the buffer's transitions means a diverged ensemble. Far beyond the largest runaway the
-#: paper grid's SBSP runs recovered from (an ensemble variance of 2e5, a spread of about 450 in
-#: the state's units, each of whose per-step changes has a standard deviation of millimetres);
-#: far below float overflow, which would otherwise be the first sign.
-DIVERGENCE_LIMIT = 1e6
+#: from the buffer's transitions means a diverged ensemble. The paper grid's SBSP runs recovered
+#: from runaways with an ensemble variance of 2e5 (a spread of about 450 in the state's units,
+#: whose per-step changes have standard deviations of millimetres to centimetres: up to roughly
+#: 1e5-1e6 of them); the bound is a thousand times that and far below float overflow, which
+#: would otherwise be the first sign.
+DIVERGENCE_LIMIT = 1e9
 
 
 class EnsembleDivergence(RuntimeError):

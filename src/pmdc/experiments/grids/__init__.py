@@ -103,6 +103,15 @@ class Grid:
             )
         if not self.delays:
             raise ValueError("delays must name at least one delay")
+        for name, values in (("methods", self.methods), ("delays", self.delays)):
+            repeated = sorted({value for value in values if values.count(value) > 1})
+            if repeated:
+                raise ValueError(f"{name} must not repeat, got {', '.join(repeated)} twice")
+        if self.delay_free_reference and "none" in self.delays:
+            raise ValueError(
+                "delays must not hold 'none' while delay_free_reference is on (it runs the "
+                "first method without delay already)"
+            )
         for name in self.delays:
             if not _NAME.match(name):
                 raise ValueError(
@@ -123,11 +132,13 @@ class Grid:
             check_integer(name, getattr(self, name), minimum=1)
         check_integer("seeds", self.seeds, minimum=1, maximum=MAX_SEEDS)
         cells = {*self.methods, *(f"{m}/{d}" for m in self.methods for d in self.columns)}
-        for key in self.overrides:
+        for key, assignments in self.overrides.items():
             if key not in cells:
                 raise ValueError(
                     f"overrides key {key!r} must be a method or a method/delay cell of the grid"
                 )
+            if any(item.partition("=")[0].strip() == "run.delay" for item in assignments):
+                raise ValueError(f"overrides {key!r}: give delays in the grid's delays table")
         self.system()  # refuses an unknown or badly typed setting now
         self.jobs(1)  # every run's configuration, checked before anything runs
 

@@ -1,4 +1,8 @@
-"""The paper's published figures (Tables I and II, its model-evaluation counts), as printed."""
+"""The paper's published figures (Tables I and II, its model-evaluation counts), as printed.
+
+The paper's A-SAC augments the state with the actions alone (its Section on the augmented MDP),
+so its figures sit beside ``asac-no-age``, the same form here.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,7 @@ from __future__ import annotations
 PAPER_TABLE_I = {
     "pmdc-absp": {"paper-90-130": 2122, "paper-170-210": 2808, "paper-250-290": 3504},
     "pmdc": {"paper-90-130": 1538, "paper-170-210": 1560, "paper-250-290": 1577},
-    "asac": {"paper-90-130": 1451, "paper-170-210": 1461, "paper-250-290": 1477},
+    "asac-no-age": {"paper-90-130": 1451, "paper-170-210": 1461, "paper-250-290": 1477},
     "sac": {"paper-90-130": 1477, "paper-170-210": 1450, "paper-250-290": 1457},
 }
 
@@ -18,7 +22,7 @@ PAPER_TABLE_II = {
         "paper-170-210": "-0.038 ± 0.020",
         "paper-250-290": "-0.043 ± 0.031",
     },
-    "asac": {
+    "asac-no-age": {
         "paper-90-130": "-0.034 ± 0.018",
         "paper-170-210": "-0.034 ± 0.012",
         "paper-250-290": "-0.15 ± 0.17",

@@ -180,8 +180,14 @@ def table_i(grid: Grid, cells: Cells) -> list[str]:
 
 
 def is_paper_grid(grid: Grid) -> bool:
-    """Whether the paper's published figures belong beside this grid's: the paper grid only."""
-    return grid.name == "paper"
+    """Whether the paper's published figures belong beside this grid's: the paper grid only.
+
+    Its seeds may differ; any other change (fewer steps, another system) makes it another grid.
+    """
+    from pmdc.experiments.grids import GRIDS
+
+    ours, paper = grid.as_dict(), GRIDS["paper"].as_dict()
+    return {**ours, "seeds": 0} == {**paper, "seeds": 0}
 
 
 def ordered_methods(grid: Grid, order: Sequence[str]) -> list[str]:
@@ -234,7 +240,7 @@ def table_ii_final_episode(grid: Grid, cells: Cells) -> list[str]:
     published = [
         [method_label(grid, method)]
         + [PAPER_TABLE_II[method].get(delay, "–") for delay in grid.delays]
-        for method in ("pmdc", "asac", "sac")
+        for method in ("pmdc", "asac-no-age", "sac")
     ]
     return [
         *ours,
