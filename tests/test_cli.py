@@ -1,3 +1,4 @@
+import json
 from pathlib import Path
 
 import pytest
@@ -146,3 +147,34 @@ def test_eval_takes_the_delay_flags(capsys: pytest.CaptureFixture[str]) -> None:
     assert capsys.readouterr().out.startswith("paper-90-130: ")  # the same as the preset
     assert main([*argv, "--observation-loss", "1.5"]) == 2
     assert "observation_loss must be a probability in [0, 1), got 1.5" in capsys.readouterr().err
+
+
+def test_the_issue_s_example_command_trains(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [
+        "train", "--method", "pmdc-absp", "--env", POINT_MASS, "--preset", "quick",
+        "--action-delay", "320ms", "--observation-delay", "40ms-200ms",
+        "--observation-loss", "0.05", "--set", "env.control_period_ms=20", "--steps", "300",
+        "--eval-episodes", "1", "--out", str(tmp_path / "x"),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    config = json.loads((tmp_path / "x" / "config.json").read_text())
+    assert config["delay"] == "action=320ms observation=40ms-200ms observation_loss=0.05"
+    assert config["env"]["control_period_ms"] == 20.0
+    assert "pmdc-absp under action=320ms" in capsys.readouterr().out
+
+
+def test_the_readme_s_three_line_grid_reads(tmp_path: Path) -> None:
+    from pmdc.experiments.grids import load_grid
+
+    path = tmp_path / "my.toml"
+    path.write_text('base = "quick"\nmethods = ["sac", "pmdc"]\ndelays = ["paper-90-130"]\n')
+    grid = load_grid(path)
+    assert (grid.name, grid.methods, grid.delays, grid.steps) == (
+        "my",
+        ("sac", "pmdc"),
+        ("paper-90-130",),
+        3_000,
+    )
+    assert len(grid.jobs()) == 2 * (1 + 2 + 1)  # per seed: the PD row, two methods, no delay
