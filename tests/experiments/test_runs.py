@@ -45,7 +45,7 @@ def test_a_policy_is_evaluated_under_another_delay(
     assert main([*argv, "--delay", "paper-250-290", "--observation-loss", "0.1"]) == 0
     other = capsys.readouterr().out
     assert other.startswith("action=24 observation=1-5 observation_loss=0.1: ")
-    assert "operator success" in other and "mean applied gains Kp=" in other
+    assert "operator success" in other and "mean gains applied over all steps" in other
 
 
 def test_a_view_of_another_size_is_refused(tmp_path: Path) -> None:
