@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The quick grid (every method under every delay, 2 seeds, 38 runs: about 8 min on 2 cores), then its
+# The quick grid (every method under every delay, 2 seeds, 38 runs; the README gives its time), then its
 # report: runs/quick/REPORT.md. Rerunning skips what is finished.
 demo: install
 	$(BIN)/pmdc reproduce --grid quick --out runs/quick
