@@ -178,3 +178,50 @@ def test_the_readme_s_three_line_grid_reads(tmp_path: Path) -> None:
         3_000,
     )
     assert len(grid.jobs()) == 2 * (1 + 2 + 1)  # per seed: the PD row, two methods, no delay
+
+
+def test_eval_runs_a_classical_controller_and_writes_a_video(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    video = tmp_path / "clip.gif"
+    argv = ["eval", "--env", POINT_MASS, "--kp", "40", "--kd", "0", "--episodes", "2"]
+    argv += ["--delay", "teleop-90-130", "--controller", "buffer", "--operator", "reach"]
+    assert main([*argv, "--video", str(video)]) == 0
+    out = capsys.readouterr().out
+    assert "forward link (command) 8-12 steps" in out
+    assert "m against the setpoint held" in out and "remote success" in out
+    assert "(91 frames)" in out and video.stat().st_size > 1000
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["--delay", "teleop-90-130", "--controller", "smith"],
+            "controller must be one of ['hold', 'extrapolation', 'buffer', 'buffer+extrapolation']",
+        ),
+        (["--controller", "buffer"], "controller 'buffer' needs layout='teleop'"),
+        (["--operator", "puppet"], "operator must be one of ['scripted', 'human', 'reach']"),
+        (["--video", "clip.avi"], "--video must end in one of ['.mp4', '.gif'], got 'clip.avi'"),
+        (["--video", "/no/such/folder/clip.mp4"], "the folder '/no/such/folder' does not exist"),
+        (
+            ["--delay", "action=8-60 layout=teleop", "--controller", "buffer"],
+            "would hold every action past the episode's 50 steps",
+        ),
+    ],
+)
+def test_eval_refuses_bad_teleoperation_input_in_one_line(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["eval", "--env", POINT_MASS, "--kp", "9", "--kd", "0", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_tune_pd_tunes_a_classical_controller(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["tune-pd", "--env", POINT_MASS, "--kp-grid", "20,60", "--kd-grid", "0"]
+    argv += ["--delay", "teleop-wifi", "--controller", "buffer+extrapolation"]
+    assert main([*argv, "--episodes", "1", "--eval-episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "forward link (command) 1-3 steps" in out and "remote success" in out

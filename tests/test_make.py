@@ -18,6 +18,19 @@ def test_presets_are_the_papers_in_steps() -> None:
         "paper-90-130": ("ConstantDelay(8)", "UniformDelay(1, 5)"),
         "paper-170-210": ("ConstantDelay(16)", "UniformDelay(1, 5)"),
         "paper-250-290": ("ConstantDelay(24)", "UniformDelay(1, 5)"),
+        "teleop-90-130": ("UniformDelay(8, 12)", "UniformDelay(1, 5)"),
+        "teleop-170-210": ("UniformDelay(16, 20)", "UniformDelay(1, 5)"),
+        "teleop-250-290": ("UniformDelay(24, 28)", "UniformDelay(1, 5)"),
+        "teleop-wifi": (
+            "EmpiricalDelay({1: 0.9009, 2: 0.0904, 3: 0.0087})",
+            "EmpiricalDelay({1: 0.9009, 2: 0.0904, 3: 0.0087})",
+        ),
+    }
+    assert {name for name, preset in PRESETS.items() if preset.layout == "teleop"} == {
+        "teleop-90-130",
+        "teleop-170-210",
+        "teleop-250-290",
+        "teleop-wifi",
     }
     assert describe_preset(get_preset("paper-250-290"), 40) == (
         "paper-250-290: action 24 + observation 1-5 steps = 1000-1160 ms at 40 ms/step "

@@ -10,7 +10,9 @@ from typing import Any
 
 import pmdc
 from pmdc.delays import PRESETS, DelaySpec, describe_preset, parse_delay
-from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, substeps_for
+from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS, LocalRemoteEnv, substeps_for
+from pmdc.envs.operators import OPERATORS
+from pmdc.envs.teleop import CONTROLLERS
 from pmdc.experiments.baseline import (
     KD_GRID,
     KP_GRID,
@@ -27,9 +29,10 @@ from pmdc.experiments.rundir import CHECKPOINT, atomic_write_text
 from pmdc.experiments.runs import load_run
 from pmdc.experiments.sweep import BACKENDS, ERROR_FILE, Outcome, run_sweep
 from pmdc.experiments.train import RunConfig, train
+from pmdc.experiments.video import check_video_path, record_episode
 from pmdc.learning.dynamics import EnsembleDivergence
 from pmdc.learning.sac import SAC_PRESETS
-from pmdc.make import METHODS
+from pmdc.make import METHODS, make_env
 from pmdc.validation import check_integer, check_seed
 
 #: The system of eval and tune-pd unless --env says otherwise.
@@ -103,17 +106,35 @@ def _period(args: argparse.Namespace) -> float:
     return DEFAULT_CONTROL_PERIOD_MS if args.control_period_ms is None else args.control_period_ms
 
 
+def _system_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The system's settings the flags give: ``--operator`` and ``--controller``."""
+    settings: dict[str, Any] = {}
+    if args.operator is not None:
+        settings["operator"] = args.operator
+    if args.controller is not None:
+        settings["controller"] = args.controller
+    return settings
+
+
 def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The settings every evaluation of a command shares: delay and environment."""
-    return {"delay": _delay_spec(args).text, "env_kwargs": {"control_period_ms": _period(args)}}
+    return {
+        "delay": _delay_spec(args).text,
+        "env_kwargs": {"control_period_ms": _period(args), **_system_settings(args)},
+    }
+
+
+def _metrics(result: TrackingResult) -> str:
+    return (
+        f"tracking error {result.mean_error:.4f} ± {result.std_error:.4f} m per step over "
+        f"{result.episodes} episodes, {result.setpoint_error:.4f} m against the setpoint held "
+        f"(operator success {result.operator_success:.0%}, remote success "
+        f"{result.remote_success:.0%})"
+    )
 
 
 def _describe(result: TrackingResult) -> str:
-    return (
-        f"Kp={result.kp:g} Kd={result.kd:g}: tracking error {result.mean_error:.4f} ± "
-        f"{result.std_error:.4f} m per step over {result.episodes} episodes "
-        f"(operator success {result.operator_success:.0%})"
-    )
+    return f"Kp={result.kp:g} Kd={result.kd:g}: {_metrics(result)}"
 
 
 def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
@@ -130,6 +151,15 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
         help="control period, a multiple of 2 ms (default: 40; for --run, its own)",
     )
     parser.add_argument("--seed", type=int, default=0, help="first episode seed")
+    parser.add_argument(
+        "--operator",
+        help=f"who drives the local arm: {', '.join(OPERATORS)} or a .npy/.csv trajectory "
+        "(default: scripted; for --run, its own)",
+    )
+    parser.add_argument(
+        "--controller",
+        help=f"the remote's rule in the teleop layout: {', '.join(CONTROLLERS)} (default: hold)",
+    )
     _add_delay_arguments(parser, default=None)
 
 
@@ -150,6 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--run", help="a trained run directory: its policy, under its delay or the one given"
     )
     evaluate.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
+    evaluate.add_argument(
+        "--video",
+        help="also write the first episode as a video, FILE.mp4 or FILE.gif (both arms side by "
+        "side, the remote's setpoint marked)",
+    )
 
     delays = commands.add_parser(
         "delays", help="what a delay specification means, or the presets, in steps and ms"
@@ -317,6 +352,12 @@ def _train(args: argparse.Namespace) -> int:
         f"{summary['eval_episodes']} episodes: reward per step "
         f"{summary['eval_reward_mean']:.4f} ± {summary['eval_reward_std']:.4f}"
     )
+    if "eval_tracking_error" in summary:
+        print(
+            f"teleoperation: tracking error {summary['eval_tracking_error']:.4f} m over the "
+            f"operator's episode, {summary['eval_setpoint_error']:.4f} m against the setpoint "
+            f"held, remote success {summary['eval_remote_success']:.0%}"
+        )
     return 0
 
 
@@ -401,21 +442,49 @@ def _update_target(path: str) -> str:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    if args.video is not None:
+        check_video_path(args.video)
     if args.run is not None:
         return _eval_run(args)
     if args.kp is None or args.kd is None:
         raise ValueError("eval needs --kp and --kd (a fixed-gain PD) or --run DIR (a policy)")
+    settings = _run_settings(args)
     result = evaluate_fixed_gains(
         args.env or DEFAULT_ENV,
         args.kp,
         args.kd,
         episodes=args.episodes,
         seed=args.seed,
-        **_run_settings(args),
+        **settings,
     )
     print(_delay_line(_delay_spec(args), _period(args)))
     print(_describe(result))
+    if args.video is not None:
+        env = make_env(
+            args.env or DEFAULT_ENV,
+            delay=settings["delay"],
+            render_mode="rgb_array",
+            **_video_size(args.env or DEFAULT_ENV),
+            **settings["env_kwargs"],
+        )
+        system = env.unwrapped
+        assert isinstance(system, LocalRemoteEnv)
+        action = system.gain_bounds.action_from_gains(args.kp, args.kd)
+        _write_video(env, lambda _: action, args)
     return 0
+
+
+def _video_size(env_id: str) -> dict[str, Any]:
+    """FetchPush renders each arm at 240 x 240 for a video: small files, the arms still clear."""
+    return {"width": 240, "height": 240} if env_id == DEFAULT_ENV else {}
+
+
+def _write_video(env: Any, policy: Any, args: argparse.Namespace) -> None:
+    try:
+        frames = record_episode(env, policy, args.seed, args.video)
+    finally:
+        env.close()
+    print(f"video of the episode of seed {args.seed}: {args.video} ({frames} frames)")
 
 
 def _eval_run(args: argparse.Namespace) -> int:
@@ -429,6 +498,7 @@ def _eval_run(args: argparse.Namespace) -> int:
         raise ValueError(f"--env {args.env}: the run in {args.run} is of {run.config.env_id}")
     spec = _delay_spec(args, default=run.config.delay)
     overrides = {} if args.control_period_ms is None else {"control_period_ms": _period(args)}
+    overrides.update(_system_settings(args))
     env = run.make_env(delay=spec, **overrides)
     try:
         result = run_episodes(env, run.policy, args.episodes, args.seed)
@@ -437,12 +507,15 @@ def _eval_run(args: argparse.Namespace) -> int:
     period = overrides.get("control_period_ms", run.config.env.control_period_ms)
     print(_delay_line(spec, period))
     print(
-        f"{run.config.method} trained under {run.config.delay} ({args.run}): tracking error "
-        f"{result.mean_error:.4f} ± {result.std_error:.4f} m per step over {result.episodes} "
-        f"episodes (operator success {result.operator_success:.0%}); mean gains applied over "
-        f"all steps, the channel's initial action's included: Kp={result.kp:.1f} "
-        f"Kd={result.kd:.2f}"
+        f"{run.config.method} trained under {run.config.delay} ({args.run}): {_metrics(result)}; "
+        f"mean gains applied over all steps, the channel's initial action's included: "
+        f"Kp={result.kp:.1f} Kd={result.kd:.2f}"
     )
+    if args.video is not None:
+        size = _video_size(run.config.env_id)
+        _write_video(
+            run.make_env(delay=spec, render_mode="rgb_array", **size, **overrides), run.policy, args
+        )
     return 0
 
 

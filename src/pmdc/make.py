@@ -14,6 +14,7 @@ from pmdc.delays import (
     parse_delay,
 )
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
+from pmdc.envs.teleop import LocalSite
 
 #: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight
 #: and the delays (``asac-no-age``: the actions only), ``pmdc`` and ``pmdc-absp`` see the predicted
@@ -44,10 +45,14 @@ def make_env(
             dynamics ensemble of the PMDC methods.
         pmdc_kwargs: passed to :class:`~pmdc.correction.wrappers.PredictiveDelayCorrection`
             (PMDC methods).
-        **env_kwargs: passed to ``gymnasium.make``.
+        **env_kwargs: passed to ``gymnasium.make``; the delay's ``layout`` is passed as well.
+            In the teleop layout, the system's ``controller`` sets the channel's playout buffer
+            and the agent acts through :class:`~pmdc.envs.teleop.LocalSite`.
 
     Raises:
-        ValueError: for an unknown environment, delay preset or method, before anything is built.
+        ValueError: for an unknown environment, delay preset or method, before anything is built;
+            for the PMDC methods under the teleop layout, whose predictor does not model the
+            setpoint yet.
 
     Example:
         >>> import pmdc
@@ -59,18 +64,38 @@ def make_env(
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
     spec = parse_delay(delay)
+    if spec.layout == "teleop" and method.startswith("pmdc"):
+        raise ValueError(
+            f"method {method!r} under the teleop layout ({spec.text}): its predictor does not "
+            "model the command packets yet; use sac, asac or asac-no-age"
+        )
     try:
         gym.spec(env_id)
     except gym.error.Error as error:
         raise ValueError(f"env_id {env_id!r} is not a registered environment: {error}") from None
+    if env_kwargs.get("layout", spec.layout) != spec.layout:
+        raise ValueError(
+            f"layout {env_kwargs['layout']!r} differs from the delay's ({spec.text}: "
+            f"{spec.layout!r}); the delay specification sets the layout"
+        )
+    if spec.layout != "paper":
+        env_kwargs = {**env_kwargs, "layout": spec.layout}
     system = gym.make(env_id, **env_kwargs)
     period = getattr(system.unwrapped, "control_period_ms", DEFAULT_CONTROL_PERIOD_MS)
+    controller = getattr(system.unwrapped, "controller", None)
     try:
         arguments = spec.channel_arguments(period)
+        channel: gym.Env[Any, Any] = RandomDelay(
+            system,
+            **arguments,
+            playout=bool(controller and controller.buffers),
+            seed=seed,
+        )
     except (ValueError, OSError):
         system.close()
         raise
-    channel = RandomDelay(system, **arguments, seed=seed)
+    if spec.layout == "teleop":
+        channel = LocalSite(channel)
     env: gym.Env[Any, Any]
     if method == "sac":
         env = channel
@@ -82,6 +107,7 @@ def make_env(
         # Imported here so that `import pmdc` (and the point-mass twin) does not load PyTorch.
         from pmdc.correction.wrappers import PredictiveDelayCorrection
 
+        assert isinstance(channel, RandomDelay)
         predictor = "sbsp" if method == "pmdc" else "absp"
         kwargs = {"seed": seed or 0, **(pmdc_kwargs or {})}
         env = PredictiveDelayCorrection(channel, predictor, **kwargs)

@@ -1,5 +1,6 @@
 """The channel's contract, on a counter environment (observation = its step index)."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -226,3 +227,12 @@ def test_a_control_period_other_than_the_systems_is_refused() -> None:
     with pytest.raises(ValueError, match="control_period_ms must be the environment's own, 40 ms"):
         RandomDelay(CounterEnv(), "20ms", 1, control_period_ms=20)
     assert RandomDelay(CounterEnv(), "80ms", 1, control_period_ms=40).action_delay.max_steps == 2
+
+
+def test_a_playout_buffer_applies_every_action_at_the_largest_delay() -> None:
+    env = CounterEnv(LENGTH)
+    channel = RandomDelay(env, (1, 4), 0, initial_action=np.array([-1.0]), playout=True)
+    run(channel, seed=3)
+    assert env.applied == [-1.0] * 4 + [100.0 + j - 4 for j in range(4, LENGTH)]
+    with pytest.raises(ValueError, match="would hold every action past the episode's"):
+        RandomDelay(gym.make("pmdc/LocalRemotePointMass-v0"), (1, 50), 0, playout=True)

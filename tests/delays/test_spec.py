@@ -108,3 +108,15 @@ def test_losses_and_trace_paths_read_back_exactly(tmp_path: Path, monkeypatch) -
     assert relative.action == f"trace:{tmp_path / 't.csv'}"  # the same file from anywhere
     with pytest.raises(ValueError, match="trace path must not contain spaces"):
         PRESETS["none"].replaced(action="trace:my file.csv")  # --action-delay's way in
+
+
+def test_the_layout_is_a_setting_and_the_teleop_presets_set_it() -> None:
+    spec = parse_delay("preset=teleop-90-130 action=16-20")
+    assert spec.text == "teleop-170-210" and spec.layout == "teleop"
+    lossy = parse_delay("action=8-12 observation=1-5 action_loss=0.1 layout=teleop")
+    assert lossy.text == "action=8-12 observation=1-5 action_loss=0.1 layout=teleop"
+    assert parse_delay(lossy.text) == lossy
+    assert parse_delay("preset=teleop-90-130 layout=paper").text == "action=8-12 observation=1-5"
+    assert "forward link (command) 8-12 steps" in spec.describe(40).replace("16-20", "8-12")
+    with pytest.raises(ValueError, match=r"layout must be one of \['paper', 'teleop'\]"):
+        parse_delay("action=8 layout=star")

@@ -104,3 +104,21 @@ def test_the_view_without_ages_is_the_action_history() -> None:
 def test_the_age_view_needs_a_channel() -> None:
     with pytest.raises(TypeError, match="needs a RandomDelay channel"):
         DelayAgeObservation(CounterEnv())
+
+
+def test_the_augmented_view_records_the_local_site_s_actions() -> None:
+    env = pmdc.make_env(
+        "pmdc/LocalRemotePointMass-v0",
+        delay="teleop-90-130",
+        method="asac",
+        seed=0,
+        command="gains+setpoint",
+    )
+    # 12 + (12 + 5) actions of 5 + the observation's age + the forward packet's age.
+    assert env.observation_space.shape == (12 + 17 * 5 + 2,)
+    buffered = pmdc.make_env(
+        "pmdc/LocalRemotePointMass-v0", delay="teleop-90-130", method="asac", controller="buffer"
+    )
+    assert buffered.observation_space.shape == (12 + 17 * 2 + 1,)  # the buffered delay is constant
+    observation, _ = env.reset()
+    assert np.array_equal(observation[12:97], np.zeros(85))  # the initial actions: no offset

@@ -163,8 +163,11 @@ def test_bad_actions_are_rejected(env: LocalRemoteEnv, action: np.ndarray, messa
         ({"operator_link_delay": -1}, "operator_link_delay must be an integer >= 0, got -1"),
         ({"operator_link_delay": 1.5}, "operator_link_delay must be an integer >= 0"),
         ({"episode_steps": 0}, "episode_steps must be an integer >= 1"),
-        ({"operator": "teleport"}, "operator must be 'scripted', a path to an existing"),
-        ({"operator": 3}, "operator must be 'scripted', a trajectory path or a callable"),
+        (
+            {"operator": "teleport"},
+            r"operator must be one of \['scripted', 'human', 'reach'\], a path",
+        ),
+        ({"operator": 3}, r"operator must be one of .*, a trajectory path or a callable"),
         ({"render_mode": "depth"}, "render_mode must be one of"),
     ],
 )

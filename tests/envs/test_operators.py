@@ -6,9 +6,12 @@ import pytest
 from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
 
 from pmdc.envs.operators import (
+    HumanLikeOperator,
     PathOperator,
+    RandomReachOperator,
     ScriptedPushOperator,
     TrajectoryOperator,
+    minimum_jerk,
     resolve_operator,
 )
 
@@ -82,13 +85,18 @@ def test_trajectory_files_are_validated(tmp_path: Path) -> None:
         TrajectoryOperator(np.full((2, 4), np.nan))
 
 
+SIZES = {"action_size": 4, "control_period_ms": 40.0, "episode_steps": 50}
+
+
 def test_resolve_operator_accepts_callables_and_the_default() -> None:
     def hold(obs: dict) -> np.ndarray:
         return np.zeros(4)
 
-    assert resolve_operator(hold, ScriptedPushOperator) is hold
-    assert isinstance(resolve_operator(None, ScriptedPushOperator), ScriptedPushOperator)
-    assert isinstance(resolve_operator("scripted", ScriptedPushOperator), ScriptedPushOperator)
+    assert resolve_operator(hold, ScriptedPushOperator, **SIZES) is hold
+    assert isinstance(resolve_operator(None, ScriptedPushOperator, **SIZES), ScriptedPushOperator)
+    assert isinstance(
+        resolve_operator("scripted", ScriptedPushOperator, **SIZES), ScriptedPushOperator
+    )
 
 
 @pytest.mark.parametrize(("period", "gain"), [(10, 5.0), (40, 10.0), (80, 10.0)])
@@ -112,3 +120,62 @@ def test_an_operator_csv_follows_the_trace_files_rule(tmp_path: Path) -> None:
     path.write_text("0.1,0.2,0.3,0\n0.4,0.5\n")
     with pytest.raises(ValueError, match=r"rows of \[2, 4\] values"):
         TrajectoryOperator.from_file(path)
+
+
+def _commands(env_kwargs: dict, seed: int, steps: int = 50) -> np.ndarray:
+    env = gym.make("pmdc/LocalRemotePointMass-v0", **env_kwargs).unwrapped
+    env.reset(seed=seed)
+    actions = []
+    for _ in range(steps):
+        env.step(np.zeros(2))
+        actions.append(env.local_state()[0])
+    return np.array(actions)
+
+
+def test_the_human_like_operator_is_seeded_and_varies_the_expert() -> None:
+    human = {"operator": "human"}
+    assert np.array_equal(_commands(human, 3), _commands(human, 3))
+    assert not np.array_equal(_commands(human, 3), _commands(human, 4))
+    assert not np.allclose(_commands(human, 3), _commands({}, 3))
+
+
+def test_the_human_like_operator_pauses_and_hesitates() -> None:
+    def steady(observation: dict) -> np.ndarray:
+        return np.array([0.5, 0.0, 0.0, 0.7])
+
+    operator = HumanLikeOperator(
+        steady, action_size=4, pause_chance=0.2, hesitation_chance=0.2, noise=0.0
+    )
+    operator.reset({}, np.random.default_rng(0))
+    commands = np.array([operator({}) for _ in range(300)])
+    speeds = commands[:, 0] / 0.5
+    assert np.any(speeds == 0.0)  # paused
+    assert np.any(np.isclose(speeds, operator._speed * 0.3))  # hesitating
+    assert np.all(speeds <= 1.0) and np.all(commands[:, 3] == 0.7)  # the gripper passes through
+
+
+def test_minimum_jerk_starts_and_ends_at_rest() -> None:
+    path = minimum_jerk(np.zeros(3), np.ones(3), 20)
+    assert np.array_equal(path[0], np.zeros(3)) and np.allclose(path[-1], np.ones(3))
+    assert np.allclose(path[1] - path[0], 0.0, atol=1e-2)
+    assert np.allclose(path[-1] - path[-2], 0.0, atol=1e-2)
+    assert np.all(np.diff(path[:, 0]) >= 0)
+
+
+def test_the_random_reach_operator_is_seeded_and_reaches_its_targets() -> None:
+    reach = {"operator": "reach"}
+    assert np.array_equal(_commands(reach, 5), _commands(reach, 5))
+    assert not np.array_equal(_commands(reach, 5), _commands(reach, 6))
+    operator = RandomReachOperator(action_size=4, control_period_ms=40.0, episode_steps=50)
+    start = np.array([1.3, 0.7, 0.5])
+    operator.reset({"observation": start}, np.random.default_rng(0))
+    assert operator._path.shape == (51, 3)
+    offsets = operator._path - start
+    assert np.all(np.abs(offsets[:, :2]) <= 0.15 + 1e-12)
+    assert np.all((offsets[:, 2] >= -1e-12) & (offsets[:, 2] <= 0.1 + 1e-12))
+    assert operator({"observation": start}).shape == (4,)
+
+
+def test_operators_resolve_by_name() -> None:
+    assert isinstance(resolve_operator("human", ScriptedPushOperator, **SIZES), HumanLikeOperator)
+    assert isinstance(resolve_operator("reach", ScriptedPushOperator, **SIZES), RandomReachOperator)

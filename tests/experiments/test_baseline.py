@@ -63,3 +63,15 @@ def test_a_fixed_gain_run_writes_a_run_directory(tmp_path: Path) -> None:
         run_fixed_gains(dataclasses.replace(config, eval_episodes=4), tmp_path / "pd")
     with pytest.raises(ValueError, match="'slow' is neither a preset"):
         FixedGainRunConfig(delay="slow")
+
+
+def test_tuning_covers_the_classical_controllers() -> None:
+    settings = {"delay": "teleop-90-130", "env_kwargs": {"controller": "buffer"}}
+    results = tune_fixed_gains(POINT_MASS, [20.0, 60.0], [0.0], episodes=2, **settings)
+    assert [result.kp for result in results] in ([20.0, 60.0], [60.0, 20.0])
+    best = results[0]
+    assert best.mean_error <= results[1].mean_error
+    # The buffer's constant 12-step lag: the remote follows its setpoint far more closely than
+    # the operator.
+    assert best.setpoint_error < best.mean_error / 3
+    assert 0.0 <= best.remote_success <= 1.0

@@ -1,6 +1,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import pmdc
 from pmdc.experiments.evaluation import Evaluation, evaluate, evaluation_seed
@@ -32,3 +33,23 @@ def test_the_evaluation_measures_at_the_environment_and_round_trips(tmp_path: Pa
 def test_evaluation_seeds_are_held_out_and_repeatable() -> None:
     assert evaluation_seed(0, 0) == evaluation_seed(0, 0)
     assert evaluation_seed(0, 0) != evaluation_seed(1, 0) != evaluation_seed(0, 1)
+
+
+def test_the_teleoperation_layout_s_metrics_are_recorded_and_read_back(tmp_path: Path) -> None:
+    env = pmdc.make_env(
+        "pmdc/LocalRemotePointMass-v0", delay="teleop-90-130", seed=0, settle_steps=10
+    )
+    action = np.zeros(2, dtype=np.float32)
+    evaluation = evaluate(env, lambda _: action, 2, seed=0)
+    assert evaluation.setpoint_errors is not None and evaluation.settling is not None
+    assert evaluation.setpoint_errors.shape == (2, 60)
+    assert evaluation.settling.sum(axis=1).tolist() == [10, 10]
+    summary = evaluation.summary()
+    operating = -evaluation.rewards[:, :50].mean()
+    assert summary["eval_tracking_error"] == pytest.approx(operating)
+    assert 0.0 <= summary["eval_remote_success"] <= 1.0
+    evaluation.save(tmp_path / "evaluation.npz")
+    again = Evaluation.load(tmp_path / "evaluation.npz")
+    assert again.summary() == summary
+    paper = evaluate(pmdc.make_env("pmdc/LocalRemotePointMass-v0", seed=0), lambda _: action, 1, 0)
+    assert paper.setpoint_errors is None and "eval_tracking_error" not in paper.summary()

@@ -297,3 +297,21 @@ def test_two_sweeps_cannot_share_a_directory(finished_sweep: Path) -> None:
         with pytest.raises(ValueError, match="is in use by another pmdc reproduce"):
             run_sweep(tiny(), finished_sweep)
     assert {outcome.status for outcome in run_sweep(tiny(), finished_sweep)} == {"skipped"}
+
+
+def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
+    grid = tiny(
+        methods=("sac",),
+        delays=("teleop-90-130",),
+        steps=300,
+        checkpoint_every=300,
+        seeds=1,
+        delay_free_reference=False,
+    )
+    outcomes = run_sweep(grid, tmp_path, workers=2)
+    assert {outcome.status for outcome in outcomes} == {"done"}
+    report = write_report(tmp_path).read_text()
+    section = report[report.index("## Teleoperation metrics") :].split("\n## ")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ")]
+    assert rows[0] == "| method | teleop-90-130 |" and len(rows) == 3  # header, SAC, PD
+    assert all(re.fullmatch(r"\| .+ \| \d+\.\d / \d+\.\d, \d+% \|", row) for row in rows[1:])

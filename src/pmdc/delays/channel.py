@@ -5,7 +5,9 @@ Time is counted in agent steps. Agent step ``t`` sends action ``a_t`` and runs e
 
 * An action sent at step ``t`` with delay ``k`` reaches the environment at its step ``t + k``. The
   environment applies the most recently *sent* action that has arrived; before any has arrived it
-  applies ``initial_action``. Delay 0 means applied at once.
+  applies ``initial_action``. Delay 0 means applied at once. With ``playout=True`` a playout
+  (jitter) buffer at the receiving end holds each action until ``t + max action delay``, so every
+  delay in range becomes the largest (a lost packet stays lost).
 * The observation produced by environment step ``j`` with delay ``k`` reaches the agent at step
   ``j + k``. The agent receives the most recently *produced* observation that has arrived, so
   what it sees never goes back in time (a late, older packet is ignored). Before the first one
@@ -95,7 +97,11 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         observation_delay: the same, for observations (and the rewards they carry).
         action_loss: probability that an action packet is lost.
         observation_loss: probability that an observation packet is lost.
-        initial_action: applied until the first action arrives; zeros by default.
+        initial_action: applied until the first action arrives; by default the system's
+            ``initial_command`` where it has one, else zeros.
+        playout: hold every action until the action delay's largest value has passed since it
+            was sent (a playout buffer); refused where that value is not below the system's
+            ``episode_steps``, for then no action would ever be applied.
         control_period_ms: for millisecond delays; read from ``env.unwrapped.control_period_ms``
             when not given, and then the only value allowed.
         seed: used by the first ``reset()`` called without a seed, for the environment and the
@@ -123,6 +129,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         observation_loss: float = 0.0,
         initial_action: Any = None,
         control_period_ms: float | None = None,
+        playout: bool = False,
         seed: int | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
@@ -133,6 +140,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             observation_loss=observation_loss,
             initial_action=initial_action,
             control_period_ms=control_period_ms,
+            playout=playout,
             seed=seed,
         )
         gym.Wrapper.__init__(self, env)
@@ -155,6 +163,20 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             self.observation_delay = copy.deepcopy(self.action_delay)
         self.action_loss = _check_loss("action_loss", action_loss)
         self.observation_loss = _check_loss("observation_loss", observation_loss)
+        self.playout = bool(playout)
+        episode_steps = getattr(env.unwrapped, "episode_steps", None)
+        if (
+            self.playout
+            and episode_steps is not None
+            and (self.action_delay.max_steps >= episode_steps)
+        ):
+            raise ValueError(
+                f"playout: a buffer releasing actions at the action delay's largest value, "
+                f"{self.action_delay.max_steps} steps, would hold every action past the "
+                f"episode's {episode_steps} steps; use a shorter action delay"
+            )
+        if initial_action is None:
+            initial_action = getattr(env.unwrapped, "initial_command", None)
         if initial_action is None:
             initial_action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
         if not env.action_space.contains(np.asarray(initial_action, env.action_space.dtype)):
@@ -220,8 +242,10 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         action = self._checked(action)
         t = self._step
         if self._rng.random() >= self.action_loss:
-            arrival = t + self.action_delay.sample(self._rng)
-            self._actions_in_flight.append((arrival, t, action))
+            delay = self.action_delay.sample(self._rng)
+            if self.playout:  # sampled all the same, so that the channel's stream is unchanged
+                delay = self.action_delay.max_steps
+            self._actions_in_flight.append((t + delay, t, action))
 
         extra: dict[str, Any] = {"action_age": -1}
         if not self._environment_done:

@@ -1,7 +1,13 @@
-"""The paper's delay presets, defined in steps as its experiments were.
+"""The delay presets: the paper's, defined in steps as its experiments were, and teleoperation's.
 
 The names follow the paper's labels, which assume 10 ms per step; at the environment's real
 control period (40 ms by default) the same steps last four times longer.
+
+The ``teleop-*`` presets put the operator's command on the link (:mod:`pmdc.envs.teleop`). Their
+forward link is the paper's action delay of 8, 16 or 24 steps plus a random 0-4 (a real network's
+jitter lies on the link the command crosses; the paper's constant action delay would make a
+playout buffer pointless) and their feedback link the paper's 1-5 steps. ``teleop-wifi`` puts the
+measured Wi-Fi latencies (20-120 ms) on both links.
 """
 
 from __future__ import annotations
@@ -15,6 +21,10 @@ PRESETS: dict[str, DelaySpec] = {
         DelaySpec(name="paper-90-130", action="8", observation="1-5"),
         DelaySpec(name="paper-170-210", action="16", observation="1-5"),
         DelaySpec(name="paper-250-290", action="24", observation="1-5"),
+        DelaySpec(name="teleop-90-130", action="8-12", observation="1-5", layout="teleop"),
+        DelaySpec(name="teleop-170-210", action="16-20", observation="1-5", layout="teleop"),
+        DelaySpec(name="teleop-250-290", action="24-28", observation="1-5", layout="teleop"),
+        DelaySpec(name="teleop-wifi", action="wifi", observation="wifi", layout="teleop"),
     )
     if spec.name is not None
 }
@@ -36,6 +46,8 @@ def describe_preset(spec: DelaySpec, control_period_ms: float) -> str:
     action, observation = spec.distributions(control_period_ms)
     low = action.min_steps + observation.min_steps
     high = action.max_steps + observation.max_steps
+    if spec.layout == "teleop":
+        return f"{spec.name}: {spec.describe(control_period_ms)} (teleoperation layout)"
     return (
         f"{spec.name}: action {spec.action} + observation {spec.observation} steps "
         f"= {low * control_period_ms:g}-{high * control_period_ms:g} ms at "

@@ -10,7 +10,11 @@ preset's (``preset=paper-250-290 observation_loss=0.05``):
   next control step) or a trace of measured latencies (``trace:path.csv``,
   :class:`~pmdc.delays.TraceDelay`, rounded up the same way);
 * ``action_loss=`` and ``observation_loss=``: the probability that a packet is lost, in
-  ``[0, 1)``.
+  ``[0, 1)``;
+* ``layout=``: ``paper`` (the default: only the gains cross the action direction, the remote
+  sees the operator at once) or ``teleop`` (the operator's command crosses it as well: the
+  action direction is the forward link, the observation direction the feedback link,
+  :mod:`pmdc.envs.teleop`). The ``teleop-*`` presets set it.
 
 Example:
     >>> from pmdc.delays.spec import parse_delay
@@ -50,7 +54,8 @@ DIRECTION_FORMS = (
 _AMOUNT = r"\d+(?:\.\d+)?ms|\d+"
 _SINGLE = re.compile(rf"^({_AMOUNT})$")
 _RANGE = re.compile(rf"^({_AMOUNT})-({_AMOUNT})$")
-KEYS = ("preset", "action", "observation", "action_loss", "observation_loss")
+KEYS = ("preset", "action", "observation", "action_loss", "observation_loss", "layout")
+LAYOUTS = ("paper", "teleop")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,6 +67,7 @@ class DelaySpec:
         observation: the observation delay (the same forms).
         action_loss: probability that an action packet is lost.
         observation_loss: probability that an observation packet is lost.
+        layout: ``paper`` or ``teleop``: what crosses the action direction.
         name: the preset's name when the specification is exactly a preset, else ``None``.
     """
 
@@ -69,9 +75,12 @@ class DelaySpec:
     observation: str = "0"
     action_loss: float = 0.0
     observation_loss: float = 0.0
+    layout: str = "paper"
     name: str | None = None
 
     def __post_init__(self) -> None:
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {list(LAYOUTS)}, got {self.layout!r}")
         for direction in ("action", "observation"):
             text = getattr(self, direction)
             _check_direction(f"{direction} delay", text)
@@ -107,6 +116,8 @@ class DelaySpec:
             for key in ("action_loss", "observation_loss")
             if getattr(self, key)
         ]
+        if self.layout != "paper":
+            words.append(f"layout={self.layout}")
         return " ".join(words)
 
     def distributions(
@@ -159,6 +170,9 @@ class DelaySpec:
             if getattr(self, key)
         ]
         text = " + ".join(parts) + (", " + ", ".join(losses) if losses else "")
+        if self.layout == "teleop":
+            text = text.replace("action ", "forward link (command) ", 1)
+            text = text.replace("observation ", "feedback link ", 1)
         return f"{text} at {control_period_ms:g} ms/step"
 
 

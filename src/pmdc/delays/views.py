@@ -167,22 +167,33 @@ def _channel_of(env: gym.Env[Any, Any]) -> RandomDelay:
     return env
 
 
-def augmented_view(channel: RandomDelay) -> DelayAgeObservation:
+def augmented_view(env: gym.Env[Any, Any]) -> DelayAgeObservation:
     """A-SAC's view: the observation, the last ``max_total_delay`` actions and the delays.
 
-    The observation's age is always there; the action's age only where the action delay is random
-    or its packets may be lost (a constant, lossless action delay makes it a constant).
+    ``env`` is the channel, or what the agent acts through in front of it (the teleoperation
+    layout's :class:`~pmdc.envs.teleop.LocalSite`), whose actions the view records. The
+    observation's age is always there; the action's age only where the action delay is random, a
+    playout buffer aside, or its packets may be lost (else it is a constant).
     """
-    actions = augmented_view_without_ages(channel)
-    random_action_delay = channel.action_delay.min_steps != channel.action_delay.max_steps
+    channel = _channel_of(env)
+    actions = augmented_view_without_ages(env)
+    delay = channel.action_delay
+    random_action_delay = delay.min_steps != delay.max_steps and not channel.playout
     return DelayAgeObservation(actions, action_age=random_action_delay or channel.action_loss > 0)
 
 
-def augmented_view_without_ages(channel: RandomDelay) -> ActionHistoryObservation:
+def augmented_view_without_ages(env: gym.Env[Any, Any]) -> ActionHistoryObservation:
     """A-SAC's view as this project first ran it: the observation and the actions, no ages."""
-    return ActionHistoryObservation(channel, channel.max_total_delay, channel.initial_action)
+    return ActionHistoryObservation(env, _channel_of(env).max_total_delay, _initial_action(env))
 
 
-def stochastic_view(channel: RandomDelay) -> ActionHistoryObservation:
+def stochastic_view(env: gym.Env[Any, Any]) -> ActionHistoryObservation:
     """PMDC's augmentation: the observation and the last ``stochastic_range`` actions."""
-    return ActionHistoryObservation(channel, channel.stochastic_range, channel.initial_action)
+    return ActionHistoryObservation(env, _channel_of(env).stochastic_range, _initial_action(env))
+
+
+def _initial_action(env: gym.Env[Any, Any]) -> np.ndarray:
+    """What ``env`` takes as sent before the first step: its own ``initial_action``."""
+    return np.asarray(
+        env.initial_action if hasattr(env, "initial_action") else _channel_of(env).initial_action
+    )

@@ -2,8 +2,10 @@
 
 A subclass supplies two identical "arms" (a local one the operator drives and a remote one the PD
 controller drives); this base class supplies the rest, identically for all systems: the gain
-action, the PD controller at the remote site (eq. 6), the optional delay on the operator link, the
-remote agent's observation (eq. 4), the reward (eq. 5), ``info`` and input validation.
+action, the PD controller at the remote site (eq. 6), where its setpoint comes from (the paper's
+operator link, with its optional delay, or the command packets of the teleoperation layout,
+:mod:`pmdc.envs.teleop`), the remote agent's observation (eq. 4), the reward (eq. 5), ``info``
+and input validation.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from pmdc.envs import teleop
 from pmdc.envs.operators import LocalObservation, OperatorLike, ResettableOperator
 from pmdc.envs.pd import GainBounds, pd_action
 from pmdc.validation import check_integer
@@ -53,6 +56,21 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Subclasses implement the two arms through the abstract methods below; ``local`` and
     ``remote`` positions and velocities are 3-D, in metres and metres per second.
+
+    The layout's settings, the same on both systems (:mod:`pmdc.envs.teleop` explains them):
+
+    | Argument       | Default   | Meaning                                                  |
+    |----------------|-----------|----------------------------------------------------------|
+    | `layout`       | `"paper"` | `"teleop"`: the action is a packet with the setpoint     |
+    | `command`      | `"gains"` | teleop: the agent's action, or `"gains+setpoint"`        |
+    | `observation`  | `"paper"` | teleop: `"scene"` adds the local scene (block, goal)     |
+    | `offset_bound` | 0.25      | teleop: the largest setpoint offset per axis (m)         |
+    | `controller`   | `"hold"`  | teleop: `hold`, `extrapolation`, `buffer`, or both last  |
+    | `settle_steps` | `None`    | steps after the operator's episode: 0 paper, 40 teleop   |
+
+    ``info`` holds, in both layouts, ``setpoint`` and ``setpoint_error`` (the remote against
+    the setpoint it held: what a controller leaves of the lag), ``remote_success`` (the remote's
+    own copy of the operator's task done) and ``settling``.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"]}  # noqa: RUF012 (Gymnasium's API)
@@ -69,6 +87,12 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         control_period_ms: float,
         episode_steps: int,
         render_mode: str | None,
+        layout: str = "paper",
+        command: str = "gains",
+        observation: str = "paper",
+        offset_bound: float = teleop.DEFAULT_OFFSET_BOUND,
+        controller: str = "hold",
+        settle_steps: int | None = None,
     ) -> None:
         self.substeps = substeps_for(control_period_ms)
         self.control_period_ms = float(self.substeps * PHYSICS_STEP_MS)
@@ -88,10 +112,14 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         self.episode_steps = int(episode_steps)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": 1000.0 / self.control_period_ms}
+        self._configure_layout(layout, command, observation, offset_bound, controller, settle_steps)
 
-        size = 12 if self.local_velocity else 9
+        size = (12 if self.local_velocity else 9) + (self.scene_size if self.scene else 0)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        if self.layout == "teleop":
+            self.action_space = teleop.packet_space()
+        else:
+            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
         self._local_observation: LocalObservation = {}
         # The local (position, velocity) the remote site has received, oldest first.
@@ -99,12 +127,78 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
             maxlen=self.operator_link_delay + 1
         )
         self._previous_error = np.zeros(3)
+        self._start = np.zeros(3)  # where both arms began: the remote's setpoint before a packet
+        self._setpoint = np.zeros(3)
         self._steps = 0
+
+    def _configure_layout(
+        self,
+        layout: str,
+        command: str,
+        observation: str,
+        offset_bound: float,
+        controller: str,
+        settle_steps: int | None,
+    ) -> None:
+        """Check and keep the layout's settings (:mod:`pmdc.envs.teleop`)."""
+        self.layout = teleop.check_choice("layout", layout, teleop.LAYOUTS)
+        self.command = teleop.check_choice("command", command, teleop.COMMANDS)
+        self.scene = teleop.check_choice("observation", observation, teleop.OBSERVATIONS) == "scene"
+        self.controller = teleop.CONTROLLERS[
+            teleop.check_choice("controller", controller, teleop.CONTROLLERS)
+        ]
+        if isinstance(offset_bound, bool) or not isinstance(offset_bound, (int, float)):
+            raise ValueError(
+                f"offset_bound must be a number of metres in (0, 1], got {offset_bound!r}"
+            )
+        if not 0.0 < offset_bound <= 1.0:
+            raise ValueError(
+                f"offset_bound must be a number of metres in (0, 1], got {offset_bound!r}"
+            )
+        self.offset_bound = float(offset_bound)
+        if settle_steps is None:
+            settle_steps = teleop.TELEOP_SETTLE_STEPS if self.layout == "teleop" else 0
+        self.settle_steps = check_integer("settle_steps", settle_steps, minimum=0)
+        if self.layout == "paper":
+            for name, value, default in (
+                ("command", command, "gains"),
+                ("observation", observation, "paper"),
+                ("controller", controller, "hold"),
+            ):
+                if value != default:
+                    raise ValueError(
+                        f"{name} {value!r} needs layout='teleop' (a delay such as teleop-90-130); "
+                        f"the paper's layout takes only {default!r}"
+                    )
+        elif self.operator_link_delay:
+            raise ValueError(
+                "operator_link_delay must be 0 in the teleop layout, where the setpoint crosses "
+                f"the forward link; got {self.operator_link_delay}"
+            )
 
     @property
     def dt(self) -> float:
         """Control period in seconds."""
         return self.control_period_ms / 1000.0
+
+    @property
+    def initial_command(self) -> np.ndarray:
+        """What the remote applies before any action arrives: mid-range gains (and no setpoint)."""
+        if self.layout == "teleop":
+            return teleop.no_packet(np.zeros(2))
+        return np.zeros(2, dtype=np.float32)
+
+    def local_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The local end effector's position (m) and velocity (m/s) now, at the local site."""
+        return self._arm_state("local")
+
+    def local_view(self) -> np.ndarray:
+        """The local part of the observation as it is now: position, velocity, scene."""
+        position, velocity = self._arm_state("local")
+        parts = (position, velocity) if self.local_velocity else (position,)
+        if self.scene:
+            parts = (*parts, self._scene())
+        return np.concatenate(parts)
 
     # The two arms, supplied by a subclass.
 
@@ -123,6 +217,17 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
     @abstractmethod
     def _operator_success(self) -> bool:
         """Whether the operator's task is accomplished at this moment."""
+
+    @abstractmethod
+    def _remote_success(self) -> bool:
+        """Whether the remote's own task (its copy of the operator's) is accomplished now."""
+
+    #: Length of :meth:`_scene`.
+    scene_size: int
+
+    @abstractmethod
+    def _scene(self) -> np.ndarray:
+        """What the operator acts on at the local site (its block and goal, say)."""
 
     @abstractmethod
     def _render_arms(self) -> np.ndarray:
@@ -144,38 +249,55 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         for _ in range(self.operator_link_delay + 1):
             self._link.append(local)
         remote_position, _ = self._arm_state("remote")
-        self._previous_error = self._link[0][0] - remote_position
+        self._start = remote_position
+        self._setpoint = self._link[0][0] if self.layout == "paper" else remote_position
+        self._previous_error = self._setpoint - remote_position
         self._steps = 0
         info = self._info(np.zeros(2))
         del info["kp"], info["kd"]  # no gains are applied before the first step
         return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply the gains in ``action`` for one control period.
+        """Apply the gains (and, in the teleop layout, the setpoint) in ``action`` for one step.
 
         Args:
-            action: the gain pair in ``[-1, 1]^2`` (values outside are clipped), mapped onto
-                ``[0, kp_max] x [0, kd_max]``.
+            action: the paper's layout: the gain pair in ``[-1, 1]^2`` (values outside are
+                clipped), mapped onto ``[0, kp_max] x [0, kd_max]``. The teleop layout: a
+                command packet (:mod:`pmdc.envs.teleop`), as the forward link delivers it.
 
         Returns:
             The observation, the reward ``-tracking_error`` and ``info``: ``tracking_error``
-            (m), the true ``remote_position`` and ``local_position`` (m), the applied ``kp``
-            and ``kd``, ``operator_success`` and the PD law's ``remote_action``.
+            (m, against the operator's current position), ``setpoint`` and ``setpoint_error``
+            (m, against the setpoint the remote held this step), the true ``remote_position``
+            and ``local_position`` (m), the applied ``kp`` and ``kd``, ``operator_success``,
+            ``remote_success``, ``settling`` (the step lies after the operator's episode) and
+            the PD law's ``remote_action``.
         """
         action = np.asarray(action, dtype=np.float64)
-        if action.shape != (2,):
-            raise ValueError(f"action must have shape (2,) (Kp, Kd), got shape {action.shape}")
+        if action.shape != self.action_space.shape:
+            raise ValueError(
+                f"action must have shape {self.action_space.shape} "
+                f"({'a command packet' if self.layout == 'teleop' else 'Kp, Kd'}), "
+                f"got shape {action.shape}"
+            )
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action.tolist()}")
-        gains = self.gain_bounds.gains_from_action(action)
+        gains = self.gain_bounds.gains_from_action(action[teleop.GAINS])
+        self._setpoint = (
+            self._link[0][0] if self.layout == "paper" else self._packet_setpoint(action)
+        )
 
-        # Eq. 5-6 at the remote site: the error it measures against the local position received.
+        # Eq. 5-6 at the remote site: the error it measures against the setpoint it holds.
         remote_position, _ = self._arm_state("remote")
-        error = self._link[0][0] - remote_position
+        error = self._setpoint - remote_position
         remote_action = pd_action(error, self._previous_error, gains[0], gains[1])
         self._previous_error = error
 
-        local_action = np.asarray(self.operator(self._local_observation), dtype=np.float64)
+        settling = self._steps >= self.episode_steps
+        if settling:  # the operator's episode is over: its arm holds still
+            local_action = np.zeros(self.local_action_size)
+        else:
+            local_action = np.asarray(self.operator(self._local_observation), dtype=np.float64)
         if local_action.shape != (self.local_action_size,) or not np.all(np.isfinite(local_action)):
             raise ValueError(
                 f"operator must return a finite action of shape ({self.local_action_size},), "
@@ -186,9 +308,26 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
 
         info = self._info(gains)
         info["remote_action"] = remote_action
+        info["settling"] = settling
         self._steps += 1
-        truncated = self._steps >= self.episode_steps  # the paper's fixed 50-step episodes
+        # The paper's fixed 50-step episodes, and then the settling steps.
+        truncated = self._steps >= self.episode_steps + self.settle_steps
         return self._observation(), -info["tracking_error"], False, truncated, info
+
+    def _packet_setpoint(self, packet: np.ndarray) -> np.ndarray:
+        """The setpoint of the newest packet arrived, extrapolated if the controller does.
+
+        A negative send step means no packet yet: the remote holds its start. The packet's age
+        is measured on the remote's clock, ``steps - sent``, never below 0.
+        """
+        sent = packet[teleop.SENT]
+        if sent < 0:
+            return self._start
+        setpoint = packet[teleop.SETPOINT]
+        if self.controller.extrapolates:
+            age = max(self._steps - sent, 0.0)
+            setpoint = setpoint + packet[teleop.VELOCITY] * age * self.dt
+        return setpoint
 
     @staticmethod
     def reward_from_observation(observation: np.ndarray) -> float:
@@ -221,6 +360,8 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         parts = [remote_position, remote_velocity, local_position]
         if self.local_velocity:
             parts.append(local_velocity)
+        if self.scene:
+            parts.append(self._scene())
         return np.concatenate(parts).astype(np.float64)
 
     def _info(self, gains: np.ndarray) -> dict[str, Any]:
@@ -228,11 +369,14 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         local_position, _ = self._arm_state("local")
         return {
             "tracking_error": float(np.linalg.norm(remote_position - local_position)),
+            "setpoint": self._setpoint.copy(),
+            "setpoint_error": float(np.linalg.norm(remote_position - self._setpoint)),
             "remote_position": remote_position,
             "local_position": local_position,
             "kp": float(gains[0]),
             "kd": float(gains[1]),
             "operator_success": self._operator_success(),
+            "remote_success": self._remote_success(),
         }
 
     def render(self) -> np.ndarray | None:

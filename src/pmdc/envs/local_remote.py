@@ -83,6 +83,8 @@ class LocalRemotePushEnv(LocalRemoteEnv):
     | `episode_steps`       | 50           | steps before the episode is truncated              |
     | `render_mode`         | `None`       | `"rgb_array"`: both arms side by side              |
     | `width`, `height`     | 480          | size of each arm's rendered image                  |
+    | `layout`, ...         | `"paper"`    | the teleoperation layout's settings, see           |
+    |                       |              | :class:`~pmdc.envs.base.LocalRemoteEnv`            |
 
     Example:
         >>> import gymnasium as gym, pmdc
@@ -108,11 +110,16 @@ class LocalRemotePushEnv(LocalRemoteEnv):
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
+        **layout: Any,
     ) -> None:
         period = substeps_for(control_period_ms) * PHYSICS_STEP_MS
         super().__init__(
             operator=resolve_operator(
-                operator, lambda: ScriptedPushOperator.for_control_period(period)
+                operator,
+                lambda: ScriptedPushOperator.for_control_period(period),
+                action_size=self.local_action_size,
+                control_period_ms=period,
+                episode_steps=episode_steps,
             ),
             gain_bounds=gain_bounds or GainBounds(),
             operator_link_delay=operator_link_delay,
@@ -120,6 +127,7 @@ class LocalRemotePushEnv(LocalRemoteEnv):
             control_period_ms=control_period_ms,
             episode_steps=episode_steps,
             render_mode=render_mode,
+            **layout,
         )
         fetch_push = _fetch_push_class()
         self._sims = {
@@ -153,7 +161,30 @@ class LocalRemotePushEnv(LocalRemoteEnv):
         distance = np.linalg.norm(local["achieved_goal"] - local["desired_goal"])
         return bool(distance < self._sims["local"].distance_threshold)
 
+    def _remote_success(self) -> bool:
+        remote = self._last["remote"]
+        distance = np.linalg.norm(remote["achieved_goal"] - remote["desired_goal"])
+        return bool(distance < self._sims["remote"].distance_threshold)
+
+    scene_size = 6
+
+    def _scene(self) -> np.ndarray:
+        local = self._last["local"]
+        return np.concatenate([local["achieved_goal"], local["desired_goal"]])  # block, goal
+
     def _render_arms(self) -> np.ndarray:
+        """Both scenes, local left; a yellow sphere in the remote one marks its setpoint."""
+        import mujoco
+
+        # Gymnasium's renderer draws its markers once, in the next frame.
+        viewer = self._sims["remote"].mujoco_renderer._get_viewer("rgb_array")
+        viewer.add_marker(
+            pos=self._setpoint,
+            size=np.full(3, 0.02),
+            rgba=np.array([1.0, 0.85, 0.0, 0.9]),
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            label="",
+        )
         frames = [self._sims[arm].render() for arm in ("local", "remote")]
         return np.concatenate(frames, axis=1)
 

@@ -5,6 +5,10 @@ The paper's operator was a pre-trained SAC policy that its code does not ship. O
 * :class:`ScriptedPushOperator`, a push expert for FetchPush;
 * :class:`PathOperator`, the point-mass twin's smooth random path follower;
 * :class:`TrajectoryOperator`, which replays a recorded action sequence from a file;
+* :class:`HumanLikeOperator`, either of the first two with seeded human-like variation (speed,
+  pauses, hesitation, small noise), the ``"human"`` operator;
+* :class:`RandomReachOperator`, minimum-jerk moves to random targets at random times, the
+  ``"reach"`` operator;
 * any callable from the local observation (a FetchPush-style dict with ``observation``,
   ``achieved_goal`` and ``desired_goal``) to an action. An operator with a ``reset(observation,
   np_random)`` method has it called at the start of every episode.
@@ -167,6 +171,170 @@ class PathOperator:
         return np.clip(self.gain * (target - position), -1.0, 1.0)
 
 
+class HumanLikeOperator:
+    """An operator with human-like variation around a deterministic one, seeded per episode.
+
+    At reset it draws the episode's speed, a factor in ``[min_speed, 1]`` on every command; each
+    step it may start a pause (the hand rests: zero command) or a hesitation (the hand slows to
+    ``hesitation_speed`` of its command), and it adds Gaussian noise of ``noise`` (in action
+    units) to what it commands. The operator it varies is called every step, paused or not, so
+    its own state (a path's clock, a push's phase) goes on. Its draws come from the episode's
+    ``np_random``, so one seed gives one episode.
+
+    Push success over 50 FetchPush episodes of 50 steps at 40 ms (``benchmarks/operators.py``)
+    is in the README's operator table.
+
+    Args:
+        operator: the deterministic operator it varies.
+        action_size: length of the operator's action; the last ``action_size - 3`` entries (a
+            gripper channel) pass through unchanged.
+        min_speed: the slowest episode's speed factor.
+        pause_chance: chance per step of starting a pause.
+        pause_steps: the inclusive range of a pause's length in steps.
+        hesitation_chance: chance per step of starting a hesitation.
+        hesitation_steps: the inclusive range of a hesitation's length in steps.
+        hesitation_speed: the speed factor while hesitating.
+        noise: standard deviation of the noise on each movement command.
+    """
+
+    def __init__(
+        self,
+        operator: OperatorLike,
+        *,
+        action_size: int,
+        min_speed: float = 0.6,
+        pause_chance: float = 0.03,
+        pause_steps: tuple[int, int] = (3, 8),
+        hesitation_chance: float = 0.05,
+        hesitation_steps: tuple[int, int] = (2, 5),
+        hesitation_speed: float = 0.3,
+        noise: float = 0.05,
+    ) -> None:
+        self.operator = operator
+        self.action_size = action_size
+        self.min_speed = min_speed
+        self.pause_chance = pause_chance
+        self.pause_steps = pause_steps
+        self.hesitation_chance = hesitation_chance
+        self.hesitation_steps = hesitation_steps
+        self.hesitation_speed = hesitation_speed
+        self.noise = noise
+        self._rng = np.random.default_rng(0)
+        self._speed = 1.0
+        self._paused = 0
+        self._hesitating = 0
+
+    def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
+        """Reset the operator it varies and draw this episode's speed and stream of events."""
+        if isinstance(self.operator, ResettableOperator):
+            self.operator.reset(observation, np_random)
+        self._rng = np.random.default_rng(np_random.integers(2**63))
+        self._speed = float(self._rng.uniform(self.min_speed, 1.0))
+        self._paused = self._hesitating = 0
+
+    def __call__(self, observation: LocalObservation) -> np.ndarray:
+        """The varied command for this step."""
+        action = np.array(self.operator(observation), dtype=np.float64)
+        if self._paused == 0 and self._rng.random() < self.pause_chance:
+            self._paused = int(self._rng.integers(self.pause_steps[0], self.pause_steps[1] + 1))
+        if self._hesitating == 0 and self._rng.random() < self.hesitation_chance:
+            low, high = self.hesitation_steps
+            self._hesitating = int(self._rng.integers(low, high + 1))
+        scale = self._speed
+        if self._paused:
+            self._paused -= 1
+            scale = 0.0
+        elif self._hesitating:
+            self._hesitating -= 1
+            scale *= self.hesitation_speed
+        movement = scale * action[:3]
+        if scale:
+            movement = movement + self._rng.normal(0.0, self.noise, size=3)
+        action[:3] = np.clip(movement, -1.0, 1.0)
+        return action
+
+
+def minimum_jerk(start: np.ndarray, end: np.ndarray, steps: int) -> np.ndarray:
+    """The minimum-jerk path from ``start`` to ``end`` in ``steps`` steps, both ends included.
+
+    ``x(s) = start + (end - start) (10 s^3 - 15 s^4 + 6 s^5)`` for ``s`` from 0 to 1: zero
+    velocity and acceleration at both ends (Flash and Hogan, 1985).
+    """
+    s = np.linspace(0.0, 1.0, steps + 1)[:, None]
+    return start + (end - start) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+
+class RandomReachOperator:
+    """Minimum-jerk moves to random targets at random times: an operator with no pattern.
+
+    At reset it draws a sequence of reaches: a rest of ``rest_s`` seconds, then a move of
+    ``move_s`` seconds along :func:`minimum_jerk` to a target drawn uniformly in the box
+    ``start + [-reach, reach] x [-reach, reach] x [0, lift]``, and so on for the episode. Each
+    step it commands ``gain * (path[t + 1] - x)``, clipped to ``[-1, 1]``, as
+    :class:`PathOperator` does. It does not aim at the block: its push success is what chance
+    gives (the README's operator table).
+
+    Args:
+        action_size: length of the action (3 for the point mass, 4 for FetchPush's gripper).
+        control_period_ms: the system's control period, to turn seconds into steps.
+        episode_steps: length of the path in steps.
+        reach: half-width (m) of the targets' box in the table plane.
+        lift: height (m) of the targets' box above the start.
+        move_s: the inclusive range of a move's duration (s).
+        rest_s: the inclusive range of a rest's duration (s).
+        gain: proportional gain from position error (m) to action.
+    """
+
+    def __init__(
+        self,
+        *,
+        action_size: int,
+        control_period_ms: float,
+        episode_steps: int = 50,
+        reach: float = 0.15,
+        lift: float = 0.1,
+        move_s: tuple[float, float] = (0.4, 1.2),
+        rest_s: tuple[float, float] = (0.0, 0.4),
+        gain: float = 10.0,
+    ) -> None:
+        self.action_size = action_size
+        self.control_period_ms = control_period_ms
+        self.episode_steps = episode_steps
+        self.reach = reach
+        self.lift = lift
+        self.move_s = move_s
+        self.rest_s = rest_s
+        self.gain = gain
+        self._path = np.zeros((episode_steps + 1, 3))
+        self._step = 0
+
+    def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
+        """Draw this episode's reaches."""
+        start = np.asarray(observation["observation"][:3], dtype=np.float64)
+        period_s = self.control_period_ms / 1000.0
+        points, here = [start], start
+        while len(points) <= self.episode_steps:
+            rest = round(np_random.uniform(*self.rest_s) / period_s)
+            points += [here] * rest
+            target = start + np_random.uniform(
+                [-self.reach, -self.reach, 0.0], [self.reach, self.reach, self.lift]
+            )
+            move = max(1, round(np_random.uniform(*self.move_s) / period_s))
+            points += list(minimum_jerk(here, target, move)[1:])
+            here = target
+        self._path = np.array(points[: self.episode_steps + 1])
+        self._step = 0
+
+    def __call__(self, observation: LocalObservation) -> np.ndarray:
+        """The displacement command towards the next point of the path."""
+        position = np.asarray(observation["observation"][:3], dtype=np.float64)
+        target = self._path[min(self._step + 1, self.episode_steps)]
+        self._step += 1
+        action = np.zeros(self.action_size)
+        action[:3] = np.clip(self.gain * (target - position), -1.0, 1.0)
+        return action
+
+
 class TrajectoryOperator:
     """Replays a recorded sequence of local actions, one per step, then holds still.
 
@@ -239,31 +407,56 @@ class TrajectoryOperator:
         return action
 
 
-def resolve_operator(operator: Any, default: Callable[[], OperatorLike]) -> OperatorLike:
+#: The operators an environment builds by name; a trajectory file or a callable also works.
+OPERATORS = ("scripted", "human", "reach")
+
+
+def resolve_operator(
+    operator: Any,
+    default: Callable[[], OperatorLike],
+    *,
+    action_size: int,
+    control_period_ms: float,
+    episode_steps: int,
+) -> OperatorLike:
     """Turn the ``operator`` argument of an environment into an operator.
 
     Args:
-        operator: ``None`` or ``"scripted"`` for the environment's default, a path to a
-            ``.npy``/``.csv`` trajectory, or a callable.
+        operator: ``None`` or ``"scripted"`` for the environment's default (its deterministic
+            expert), ``"human"`` for that expert with :class:`HumanLikeOperator`'s variation,
+            ``"reach"`` for a :class:`RandomReachOperator`, a path to a ``.npy``/``.csv``
+            trajectory, or a callable.
         default: builds the environment's default operator.
+        action_size: the local arm's action length.
+        control_period_ms: the system's control period.
+        episode_steps: the operator's episode length.
 
     Raises:
-        ValueError: for a string that is neither ``"scripted"`` nor an existing trajectory file.
+        ValueError: for a string that is neither an operator's name nor an existing trajectory
+            file.
         TypeError: for anything else that is not callable.
     """
     if operator is None or operator == "scripted":
         return default()
+    if operator == "human":
+        return HumanLikeOperator(default(), action_size=action_size)
+    if operator == "reach":
+        return RandomReachOperator(
+            action_size=action_size,
+            control_period_ms=control_period_ms,
+            episode_steps=episode_steps,
+        )
     if isinstance(operator, (str, os.PathLike)):
         path = Path(operator)
         if path.suffix in (".npy", ".csv") and path.is_file():
             return TrajectoryOperator.from_file(path)
         raise ValueError(
-            f"operator must be 'scripted', a path to an existing .npy/.csv trajectory or a "
-            f"callable, got {str(operator)!r}"
+            f"operator must be one of {list(OPERATORS)}, a path to an existing .npy/.csv "
+            f"trajectory or a callable, got {str(operator)!r}"
         )
     if not callable(operator):
         raise TypeError(
-            "operator must be 'scripted', a trajectory path or a callable, "
+            f"operator must be one of {list(OPERATORS)}, a trajectory path or a callable, "
             f"got {type(operator).__name__}"
         )
     return operator

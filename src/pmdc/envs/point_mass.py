@@ -110,6 +110,8 @@ class LocalRemotePointMassEnv(LocalRemoteEnv):
     | `episode_steps`       | 50           | steps before the episode is truncated             |
     | `dynamics`            | default      | :class:`PointMassDynamics` of both masses         |
     | `render_mode`         | `None`       | `"rgb_array"`: a top view of both masses          |
+    | `layout`, ...         | `"paper"`    | the teleoperation layout's settings, see          |
+    |                       |              | :class:`~pmdc.envs.base.LocalRemoteEnv`           |
 
     Example:
         >>> import gymnasium as gym, pmdc
@@ -135,15 +137,23 @@ class LocalRemotePointMassEnv(LocalRemoteEnv):
         episode_steps: int = 50,
         dynamics: PointMassDynamics | None = None,
         render_mode: str | None = None,
+        **layout: Any,
     ) -> None:
         super().__init__(
-            operator=resolve_operator(operator, lambda: PathOperator(episode_steps=episode_steps)),
+            operator=resolve_operator(
+                operator,
+                lambda: PathOperator(episode_steps=episode_steps),
+                action_size=self.local_action_size,
+                control_period_ms=control_period_ms,
+                episode_steps=episode_steps,
+            ),
             gain_bounds=gain_bounds or GainBounds(),
             operator_link_delay=operator_link_delay,
             local_velocity=local_velocity,
             control_period_ms=control_period_ms,
             episode_steps=episode_steps,
             render_mode=render_mode,
+            **layout,
         )
         self.dynamics = dynamics or PointMassDynamics()
         self._state = {arm: (HOME.copy(), np.zeros(3)) for arm in ("local", "remote")}
@@ -179,19 +189,33 @@ class LocalRemotePointMassEnv(LocalRemoteEnv):
     def _operator_success(self) -> bool:
         return bool(np.linalg.norm(self._state["local"][0] - self._goal) < SUCCESS_DISTANCE)
 
+    def _remote_success(self) -> bool:
+        return bool(np.linalg.norm(self._state["remote"][0] - self._goal) < SUCCESS_DISTANCE)
+
+    scene_size = 3
+
+    def _scene(self) -> np.ndarray:
+        return self._goal.copy()  # the point mass has no block: the goal is its whole task
+
     def _render_arms(self) -> np.ndarray:
-        """Top views (x right, y up, 40 cm wide) of the local and remote mass, side by side."""
+        """Top views (x right, y up, 40 cm wide) of the local and remote mass, side by side.
+
+        The remote panel marks the setpoint the remote held in the last step with a dark ring.
+        """
         size, half_width = 200, 0.2
+        rows, cols = np.mgrid[0:size, 0:size]
+
+        def disc(point: np.ndarray, radius: float) -> np.ndarray:
+            col = (point[0] - HOME[0] + half_width) / (2 * half_width) * size
+            row = (HOME[1] + half_width - point[1]) / (2 * half_width) * size
+            return np.asarray((rows - row) ** 2 + (cols - col) ** 2 <= radius**2)
+
         panels = []
         for arm, colour in (("local", (40, 110, 220)), ("remote", (220, 80, 40))):
             panel = np.full((size, size, 3), 245, dtype=np.uint8)
-            rows, cols = np.mgrid[0:size, 0:size]
-            for point, radius, rgb in (
-                (self._goal, 6, (60, 180, 60)),
-                (self._state[arm][0], 8, colour),
-            ):
-                col = (point[0] - HOME[0] + half_width) / (2 * half_width) * size
-                row = (HOME[1] + half_width - point[1]) / (2 * half_width) * size
-                panel[(rows - row) ** 2 + (cols - col) ** 2 <= radius**2] = rgb
+            panel[disc(self._goal, 6)] = (60, 180, 60)
+            panel[disc(self._state[arm][0], 8)] = colour
+            if arm == "remote":
+                panel[disc(self._setpoint, 5) & ~disc(self._setpoint, 3)] = (30, 30, 30)
             panels.append(panel)
         return np.concatenate(panels, axis=1)

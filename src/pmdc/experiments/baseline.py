@@ -3,7 +3,10 @@
 The paper has no such row; it is what the learned, adaptive gains must beat. Under a delay
 preset the gains travel through the channel like any agent's action, so until the first one
 arrives the remote site applies the channel's initial action (zeros: mid-range gains). The
-tracking error is measured at the environment, every environment step.
+tracking error is measured at the environment, every environment step of the operator's
+episode (the settling steps after it count only for the remote's success). In the teleoperation
+layout the system's ``controller`` (:mod:`pmdc.envs.teleop`) is the classical rule whose gains
+are tuned: ``env_kwargs={"controller": "buffer"}``, say.
 """
 
 from __future__ import annotations
@@ -51,9 +54,14 @@ class TrackingResult:
         kp: proportional gain.
         kd: derivative gain.
         episodes: number of episodes.
-        mean_error: mean per-step tracking error ``||x_R - x_L||`` (m); the reward is its negative.
+        mean_error: mean per-step tracking error ``||x_R - x_L||`` (m) against the operator's
+            current position, over the operator's episode; the reward is its negative.
         std_error: standard deviation of the per-step tracking error (m).
         operator_success: fraction of episodes whose operator succeeded at the final step.
+        setpoint_error: mean per-step ``||x_R - setpoint||`` (m) over the operator's episode,
+            against the setpoint the remote held: what the controller leaves of the lag.
+        remote_success: fraction of episodes whose remote had done its own task (its block at
+            its goal) at the final step, after the settling steps.
     """
 
     kp: float
@@ -62,6 +70,8 @@ class TrackingResult:
     mean_error: float
     std_error: float
     operator_success: float
+    setpoint_error: float
+    remote_success: float
 
 
 def _make_env(
@@ -83,11 +93,12 @@ def run_episodes(
 ) -> TrackingResult:
     """Run ``policy`` for ``episodes`` episodes (reset seeds ``seed, seed + 1, ...``).
 
-    Measured at the environment, whatever the policy sees: the per-step tracking error, the
-    operator's success at each episode's last step, and the gains the remote PD applied (their
-    means over all steps, the fixed gains for a fixed-gain policy).
+    Measured at the environment, whatever the policy sees: the per-step tracking error and
+    setpoint error over the operator's episode, the operator's and the remote's success at each
+    episode's last step, and the gains the remote PD applied (their means over all steps, the
+    fixed gains for a fixed-gain policy).
     """
-    errors, successes, gains = [], [], []
+    errors, setpoint_errors, successes, remote_successes, gains = [], [], [], [], []
     for episode in range(episodes):
         observation, _ = env.reset(seed=seed + episode)
         done, last = False, dict[str, Any]()
@@ -96,9 +107,12 @@ def run_episodes(
             done = terminated or truncated
             if "environment_info" in info:  # the channel's view of the environment's own step
                 last = info["environment_info"]
-                errors.append(last["tracking_error"])
                 gains.append((last["kp"], last["kd"]))
+                if not last["settling"]:
+                    errors.append(last["tracking_error"])
+                    setpoint_errors.append(last["setpoint_error"])
         successes.append(last["operator_success"])
+        remote_successes.append(last["remote_success"])
     kp, kd = np.mean(gains, axis=0)
     return TrackingResult(
         kp=float(kp),
@@ -107,6 +121,8 @@ def run_episodes(
         mean_error=float(np.mean(errors)),
         std_error=float(np.std(errors)),
         operator_success=float(np.mean(successes)),
+        setpoint_error=float(np.mean(setpoint_errors)),
+        remote_success=float(np.mean(remote_successes)),
     )
 
 

@@ -42,20 +42,39 @@ class Evaluation:
         remote_positions: the remote end effector (m), ``(episodes, steps, 3)``.
         gains: the ``(Kp, Kd)`` the remote PD applied, ``(episodes, steps, 2)``; ``None`` in
             files written before the gains were recorded.
+        setpoint_errors: the teleoperation layout's ``||x_R - setpoint||`` (m) at every step;
+            ``None`` in the paper's layout.
+        settling: whether each step lies after the operator's episode (teleop layout).
+        remote_success: whether each episode's remote did its own task (teleop layout).
     """
 
     rewards: np.ndarray
     local_positions: np.ndarray
     remote_positions: np.ndarray
     gains: np.ndarray | None = None
+    setpoint_errors: np.ndarray | None = None
+    settling: np.ndarray | None = None
+    remote_success: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
-        """The figures ``summary.json`` stores: Table II's mean ± std of the per-step reward."""
-        return {
+        """The figures ``summary.json`` stores: Table II's mean ± std of the per-step reward.
+
+        In the teleoperation layout also its three metrics: the tracking error and the setpoint
+        error over the operator's episode (the settling steps left out), and the remote's
+        success rate.
+        """
+        summary = {
             "eval_episodes": int(self.rewards.shape[0]),
             "eval_reward_mean": float(self.rewards.mean()),
             "eval_reward_std": float(self.rewards.std()),
         }
+        if self.setpoint_errors is not None:
+            assert self.settling is not None and self.remote_success is not None
+            operating = ~self.settling
+            summary["eval_tracking_error"] = float(-self.rewards[operating].mean())
+            summary["eval_setpoint_error"] = float(self.setpoint_errors[operating].mean())
+            summary["eval_remote_success"] = float(self.remote_success.mean())
+        return summary
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write ``path`` (``.npz``) through a temporary file, so it is whole or absent."""
@@ -64,8 +83,9 @@ class Evaluation:
             "local_positions": self.local_positions,
             "remote_positions": self.remote_positions,
         }
-        if self.gains is not None:
-            arrays["gains"] = self.gains
+        for name in ("gains", "setpoint_errors", "settling", "remote_success"):
+            if getattr(self, name) is not None:
+                arrays[name] = getattr(self, name)
         with atomic_path(path) as temporary, temporary.open("wb") as file:
             np.savez_compressed(file, allow_pickle=False, **arrays)
 
@@ -73,11 +93,15 @@ class Evaluation:
     def load(cls, path: str | os.PathLike[str]) -> Evaluation:
         """Read what :meth:`save` wrote."""
         with np.load(path) as arrays:
+            optional = {
+                name: arrays[name] if name in arrays.files else None
+                for name in ("gains", "setpoint_errors", "settling", "remote_success")
+            }
             return cls(
                 rewards=arrays["rewards"],
                 local_positions=arrays["local_positions"],
                 remote_positions=arrays["remote_positions"],
-                gains=arrays["gains"] if "gains" in arrays.files else None,
+                **optional,
             )
 
     def policy_gains(self, alpha: int) -> np.ndarray | None:
@@ -110,6 +134,8 @@ def evaluate(
     if learning is not None:
         env.learn = False
     rewards, local, remote, gains = [], [], [], []
+    setpoint_errors, settling, remote_success = [], [], []
+    teleop = False  # the local site of the teleoperation layout reports the packets it sends
     try:
         for episode in range(episodes):
             observation, _ = env.reset(seed=evaluation_seed(seed, episode))
@@ -117,6 +143,7 @@ def evaluate(
             done = False
             while not done:
                 observation, _, terminated, truncated, info = env.step(policy(observation))
+                teleop = teleop or "command" in info
                 if "environment_info" in info:  # the channel's record of a real step
                     steps.append(info["environment_info"])
                 done = terminated or truncated
@@ -124,6 +151,9 @@ def evaluate(
             local.append([step["local_position"] for step in steps])
             remote.append([step["remote_position"] for step in steps])
             gains.append([(step["kp"], step["kd"]) for step in steps])
+            setpoint_errors.append([step["setpoint_error"] for step in steps])
+            settling.append([step["settling"] for step in steps])
+            remote_success.append(steps[-1]["remote_success"])
     finally:
         if learning is not None:
             env.learn = learning
@@ -132,4 +162,7 @@ def evaluate(
         local_positions=np.asarray(local, dtype=np.float64),
         remote_positions=np.asarray(remote, dtype=np.float64),
         gains=np.asarray(gains, dtype=np.float64),
+        setpoint_errors=np.asarray(setpoint_errors, dtype=np.float64) if teleop else None,
+        settling=np.asarray(settling, dtype=bool) if teleop else None,
+        remote_success=np.asarray(remote_success, dtype=bool) if teleop else None,
     )

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
+from pmdc.envs.teleop import DEFAULT_OFFSET_BOUND
 from pmdc.learning.dynamics import DynamicsConfig
 
 
@@ -32,10 +33,18 @@ class SystemConfig:
 
     Attributes:
         control_period_ms: the control period, a multiple of 2 ms.
-        operator: ``scripted`` or a ``.npy``/``.csv`` trajectory of local actions.
+        operator: ``scripted``, ``human``, ``reach`` or a ``.npy``/``.csv`` trajectory of local
+            actions.
         operator_link_delay: steps by which the remote site sees the operator late.
         local_velocity: observe the local arm's velocity (12-D) or not (the 9-D eq. 4 state).
-        episode_steps: environment steps per episode.
+        episode_steps: environment steps per episode (the operator's).
+        command: the teleop layout's action, ``gains`` or ``gains+setpoint``.
+        observation: the teleop layout's observation, ``paper`` (eq. 4) or ``scene``.
+        offset_bound: the largest setpoint offset (m) of ``gains+setpoint``.
+        controller: the teleop layout's remote rule, ``hold``, ``extrapolation``, ``buffer`` or
+            ``buffer+extrapolation``.
+        settle_steps: steps after the operator's episode (``None``: 0 in the paper's layout,
+            40 in the teleop layout).
     """
 
     control_period_ms: float = DEFAULT_CONTROL_PERIOD_MS
@@ -43,6 +52,11 @@ class SystemConfig:
     operator_link_delay: int = 0
     local_velocity: bool = True
     episode_steps: int = 50
+    command: str = "gains"
+    observation: str = "paper"
+    offset_bound: float = DEFAULT_OFFSET_BOUND
+    controller: str = "hold"
+    settle_steps: int | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """The keyword arguments for ``gymnasium.make``; those at their default are left out."""

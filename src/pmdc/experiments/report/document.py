@@ -23,6 +23,7 @@ from pmdc.experiments.report.tables import (
     table_ii,
     table_ii_final_episode,
     table_seeds,
+    table_teleoperation,
 )
 from pmdc.experiments.rundir import (
     atomic_write_text,
@@ -58,6 +59,24 @@ def _gains_section(grid: Grid, cells: Cells) -> list[str]:
         "The gains each policy applied at the remote PD over the evaluation episodes, mean ± "
         "spread over the steps of the cell's runs, leaving out each episode's first α steps "
         "(the constant action delay), when the channel's initial action applies:",
+        "",
+        *table,
+        "",
+    ]
+
+
+def _teleoperation_section(grid: Grid, cells: Cells) -> list[str]:
+    """The teleoperation layout's metrics, where the runs are of that layout."""
+    table = table_teleoperation(grid, cells)
+    if not table:
+        return []
+    return [
+        "## Teleoperation metrics",
+        "",
+        "For the runs in the teleoperation layout (the operator's command on the link): tracking "
+        "error against the operator's current position / against the setpoint the remote held "
+        "(mm, over the operator's episode), and the share of evaluation episodes whose remote "
+        "did its own task after the settling steps; means over the cell's runs.",
         "",
         *table,
         "",
@@ -240,6 +259,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         *mark("table-ii-final-episode", table_ii_final_episode(grid, cells)),
         "",
         *_gains_section(grid, cells),
+        *_teleoperation_section(grid, cells),
         "## Failed training episodes",
         "",
         f"Training episodes whose tracking error is over {FAILED_EPISODE:g}× their run's median, "

@@ -232,6 +232,35 @@ def table_ii(
     )
 
 
+def table_teleoperation(grid: Grid, cells: Cells) -> list[str]:
+    """The teleoperation layout's three metrics per cell, means over its runs; [] if none has them.
+
+    Each cell reads "tracking error / setpoint error (mm), remote success": the error against the
+    operator's current position and against the setpoint the remote held, over the operator's
+    episode, and the share of episodes whose remote did its own task.
+    """
+    columns = list(grid.columns)
+    rows, found = [], False
+    for method in row_methods(grid):
+        row = [method_label(grid, method)]
+        for delay in columns:
+            runs = [run for run in cells.get(method, delay) if "eval_tracking_error" in run.summary]
+            if not runs:
+                row.append("–")
+                continue
+            found = True
+            tracking, setpoint, success = (
+                float(np.mean([run.summary[key] for run in runs]))
+                for key in ("eval_tracking_error", "eval_setpoint_error", "eval_remote_success")
+            )
+            row.append(
+                f"{1000 * tracking:.1f} / {1000 * setpoint:.1f}, {success:.0%}"
+                f"{cells.count(method, delay)}"
+            )
+        rows.append(row)
+    return markdown_table(["method", *delay_labels(grid, columns)], rows) if found else []
+
+
 def table_ii_final_episode(grid: Grid, cells: Cells) -> list[str]:
     """The paper's own statistic, the final training episode's reward, beside its Table II."""
     ours, _ = table_ii(grid, cells, "final-episode")

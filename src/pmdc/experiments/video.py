@@ -1,0 +1,76 @@
+"""A video of one episode: both arms side by side, the remote's setpoint marked.
+
+Frames come from the system's ``rgb_array`` rendering (local arm left, remote right; the setpoint
+the remote holds is a yellow sphere on FetchPush and a dark ring on the point mass), one per
+environment step; ImageIO writes them: ``.mp4`` through its FFmpeg plugin (the ``imageio-ffmpeg``
+package ships the encoder), ``.gif`` through Pillow.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pmdc.experiments.rundir import atomic_path
+
+#: The formats a video may be written in.
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def check_video_path(path: str | os.PathLike[str]) -> Path:
+    """``path`` if it ends in a video suffix and its folder exists, else a one-line error."""
+    path = Path(path)
+    if path.suffix not in VIDEO_SUFFIXES:
+        raise ValueError(f"--video must end in one of {list(VIDEO_SUFFIXES)}, got {str(path)!r}")
+    if not path.parent.is_dir():
+        raise ValueError(f"--video {str(path)!r}: the folder {str(path.parent)!r} does not exist")
+    return path
+
+
+def record_episode(
+    env: Any,
+    policy: Callable[[np.ndarray], np.ndarray],
+    seed: int,
+    path: str | os.PathLike[str],
+) -> int:
+    """Run one episode of ``env`` (built with ``render_mode="rgb_array"``) and write its video.
+
+    Args:
+        env: an environment from :func:`pmdc.make_env`.
+        policy: from the agent's observation to its action.
+        seed: the episode's reset seed.
+        path: an ``.mp4`` or ``.gif`` file, written whole or not at all.
+
+    Returns:
+        The number of frames: the reset and every environment step.
+    """
+    import imageio.v3 as iio
+
+    path = check_video_path(path)
+    observation, _ = env.reset(seed=seed)
+    frames = [env.render()]
+    done = False
+    while not done:
+        observation, _, terminated, truncated, info = env.step(policy(observation))
+        done = terminated or truncated
+        if "environment_info" in info:  # a frame for each step the arms moved
+            frames.append(env.render())
+    fps = env.unwrapped.metadata["render_fps"]
+    with atomic_path(path) as temporary:
+        if path.suffix == ".gif":
+            iio.imwrite(temporary, np.stack(frames), extension=".gif", duration=1000 / fps, loop=0)
+        else:
+            # The temporary file's name ends in .tmp: FFmpeg is told the container.
+            iio.imwrite(
+                temporary,
+                np.stack(frames),
+                extension=".mp4",
+                plugin="FFMPEG",
+                fps=fps,
+                output_params=["-f", "mp4"],
+            )
+    return len(frames)
