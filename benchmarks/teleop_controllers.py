@@ -10,8 +10,9 @@ teleop layout's 40 settling steps, so the remote's success is measured alike.
 
 Each cell is written to ``OUT/<operator>/<delay>/<controller>.json`` as it finishes, and a rerun
 skips the cells already there, so the table can be built across sessions. The last thing printed
-is the table in Markdown: tracking error against the operator's current position (mm, the
-headline), against the setpoint the remote held (mm), and the remote's task success.
+is the table in Markdown, also written to ``OUT/TABLE.md``: tracking error against the operator's
+current position (mm, the headline), against the setpoint the remote held (mm), and the remote's
+task success.
 
     python benchmarks/teleop_controllers.py --out results/teleop-classical [--workers 2]
 """
@@ -116,7 +117,9 @@ def main() -> None:
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
         for done in pool.imap_unordered(run_cell, jobs):
             print(f"done: {done}", flush=True)
-    print(table(args.out))
+    markdown = table(args.out)
+    (args.out / "TABLE.md").write_text(markdown.lstrip() + "\n")
+    print(markdown)
 
 
 if __name__ == "__main__":

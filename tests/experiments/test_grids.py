@@ -1,5 +1,6 @@
 """Grids as TOML files: the shipped ones, a user's, and every error a file can make."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -110,3 +111,20 @@ def test_a_grid_runs_each_cell_once(tmp_path: Path, text: str, message: str) -> 
     path.write_text('base = "quick"\n' + text + "\n")
     with pytest.raises(ValueError, match=message):
         load_grid(path)
+
+
+def test_classical_controllers_get_pd_rows_in_teleop_grids_only() -> None:
+    teleop = dataclasses.replace(
+        GRIDS["quick"],
+        methods=("sac", "asac"),
+        delays=("teleop-90-130",),
+        pd_controllers=("hold", "buffer"),
+    )
+    names = {job.name.split("/")[0] for job in teleop.jobs(1)}
+    assert {"pd", "pd-buffer"} <= names
+    buffered = next(job for job in teleop.jobs(1) if job.name.startswith("pd-buffer/"))
+    assert buffered.config.env.controller == "buffer"
+    with pytest.raises(ValueError, match="pd_controllers buffer need the teleoperation layout"):
+        dataclasses.replace(GRIDS["quick"], pd_controllers=("hold", "buffer"))
+    with pytest.raises(ValueError, match=r"pd_controllers must be a non-empty subset of \['hold'"):
+        dataclasses.replace(GRIDS["quick"], pd_controllers=("smith",))

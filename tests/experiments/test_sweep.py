@@ -307,11 +307,14 @@ def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
         checkpoint_every=300,
         seeds=1,
         delay_free_reference=False,
+        pd_controllers=("hold", "buffer+extrapolation"),
     )
     outcomes = run_sweep(grid, tmp_path, workers=2)
     assert {outcome.status for outcome in outcomes} == {"done"}
+    assert (tmp_path / "pd-buffer-extrapolation" / "teleop-90-130" / "seed-0").is_dir()
     report = write_report(tmp_path).read_text()
     section = report[report.index("## Teleoperation metrics") :].split("\n## ")[0]
     rows = [line for line in section.splitlines() if line.startswith("| ")]
-    assert rows[0] == "| method | teleop-90-130 |" and len(rows) == 3  # header, SAC, PD
+    assert rows[0] == "| method | teleop-90-130 |" and len(rows) == 4  # header, SAC, 2 PD rows
+    assert rows[3].startswith("| PD, buffer + extrapolation |")
     assert all(re.fullmatch(r"\| .+ \| \d+\.\d / \d+\.\d, \d+% \|", row) for row in rows[1:])

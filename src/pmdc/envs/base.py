@@ -129,6 +129,7 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         self._previous_error = np.zeros(3)
         self._start = np.zeros(3)  # where both arms began: the remote's setpoint before a packet
         self._setpoint = np.zeros(3)
+        self._latest = np.zeros(self.observation_space.shape)  # the last observation returned
         self._steps = 0
 
     def _configure_layout(
@@ -193,12 +194,11 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._arm_state("local")
 
     def local_view(self) -> np.ndarray:
-        """The local part of the observation as it is now: position, velocity, scene."""
-        position, velocity = self._arm_state("local")
-        parts = (position, velocity) if self.local_velocity else (position,)
-        if self.scene:
-            parts = (*parts, self._scene())
-        return np.concatenate(parts)
+        """The local part of the latest observation: position, velocity (and the scene).
+
+        In the teleop layout that is the local arm as it is now (its link has no delay).
+        """
+        return self._latest[6:].copy()
 
     # The two arms, supplied by a subclass.
 
@@ -255,7 +255,8 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         info = self._info(np.zeros(2))
         del info["kp"], info["kd"]  # no gains are applied before the first step
-        return self._observation(), info
+        self._latest = self._observation()
+        return self._latest.copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the gains (and, in the teleop layout, the setpoint) in ``action`` for one step.
@@ -312,7 +313,8 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps += 1
         # The paper's fixed 50-step episodes, and then the settling steps.
         truncated = self._steps >= self.episode_steps + self.settle_steps
-        return self._observation(), -info["tracking_error"], False, truncated, info
+        self._latest = self._observation()
+        return self._latest.copy(), -info["tracking_error"], False, truncated, info
 
     def _packet_setpoint(self, packet: np.ndarray) -> np.ndarray:
         """The setpoint of the newest packet arrived, extrapolated if the controller does.

@@ -209,7 +209,7 @@ class LocalSite(
         values = action.tolist()
         if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
             raise ValueError(f"action must be finite, got {values}")
-        values = [min(max(value, -1.0), 1.0) for value in values]
+        values = [v if -1.0 <= v <= 1.0 else (1.0 if v > 1.0 else -1.0) for v in values]
         position = self._position  # the local arm has not moved since the last observation
         last_position = self._last_position
         velocity = [
@@ -228,7 +228,7 @@ class LocalSite(
 
     def _with_local_now(self, observation: np.ndarray) -> np.ndarray:
         """``observation`` (the channel's own copy) with the local part as it is now."""
-        local = self.system.local_view()
+        local = self.system._latest[self._local_start :]  # read, not kept: no copy needed
         observation[self._local_start :] = local
         self._position = local[:3].tolist()
         return observation

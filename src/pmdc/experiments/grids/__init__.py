@@ -30,6 +30,7 @@ from typing import Any
 
 import pmdc
 from pmdc.delays import PRESETS, DelaySpec, parse_delay
+from pmdc.envs.teleop import CONTROLLERS
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, FixedGainRunConfig
 from pmdc.experiments.settings import SystemConfig
 from pmdc.experiments.train import RunConfig
@@ -70,6 +71,10 @@ class Grid:
         pd_kp_grid: the fixed-gain PD row's Kp values (no PD row when empty).
         pd_kd_grid: its Kd values.
         pd_tuning_episodes: its episodes per grid point.
+        pd_controllers: the remote's classical rules (:data:`~pmdc.envs.teleop.CONTROLLERS`)
+            that get a fixed-gain PD row each: ``hold`` is the row ``pd``, any other the row
+            ``pd-<name>`` (``+`` written ``-``); rules other than ``hold`` need every delay in
+            the teleoperation layout.
         delay_specs: the specification of each delay name that is not a preset.
         env: the system's settings (:class:`~pmdc.experiments.settings.SystemConfig` fields)
             for every run.
@@ -90,6 +95,7 @@ class Grid:
     pd_kp_grid: tuple[float, ...] = KP_GRID
     pd_kd_grid: tuple[float, ...] = KD_GRID
     pd_tuning_episodes: int = 5
+    pd_controllers: tuple[str, ...] = ("hold",)
     delay_specs: dict[str, str] = field(default_factory=dict)
     env: dict[str, Any] = field(default_factory=dict)
     overrides: dict[str, tuple[str, ...]] = field(default_factory=dict)
@@ -139,8 +145,35 @@ class Grid:
                 )
             if any(item.partition("=")[0].strip() == "run.delay" for item in assignments):
                 raise ValueError(f"overrides {key!r}: give delays in the grid's delays table")
+        self._check_pd_controllers()
         self.system()  # refuses an unknown or badly typed setting now
         self.jobs(1)  # every run's configuration, checked before anything runs
+
+    def _check_pd_controllers(self) -> None:
+        unknown = [name for name in self.pd_controllers if name not in CONTROLLERS]
+        if unknown or not self.pd_controllers:
+            raise ValueError(
+                f"pd_controllers must be a non-empty subset of {list(CONTROLLERS)}, got "
+                f"{list(self.pd_controllers)}"
+            )
+        repeated = sorted({c for c in self.pd_controllers if self.pd_controllers.count(c) > 1})
+        if repeated:
+            raise ValueError(f"pd_controllers must not repeat, got {', '.join(repeated)} twice")
+        classical = [name for name in self.pd_controllers if name != "hold"]
+        paper = [delay for delay in self.delays if self.spec(delay).layout != "teleop"]
+        if classical and paper:
+            raise ValueError(
+                f"pd_controllers {', '.join(classical)} need the teleoperation layout, but delay "
+                f"{paper[0]!r} is in the paper's; use teleop-* delays or pd_controllers = "
+                '["hold"]'
+            )
+
+    @property
+    def pd_rows(self) -> list[tuple[str, str]]:
+        """The fixed-gain PD rows, ``(row name, controller)``; none without a PD grid."""
+        if not self.pd_kp_grid:
+            return []
+        return [(pd_row(controller), controller) for controller in self.pd_controllers]
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -168,7 +201,7 @@ class Grid:
         system = self.system()
         jobs = []
         for seed in range(seeds):
-            if self.pd_kp_grid:
+            for row, controller in self.pd_rows:
                 for delay in self.delays:
                     pd = FixedGainRunConfig(
                         delay=self.spec(delay).text,
@@ -178,9 +211,9 @@ class Grid:
                         kd_grid=self.pd_kd_grid,
                         tuning_episodes=self.pd_tuning_episodes,
                         eval_episodes=self.eval_episodes,
-                        env=system,
+                        env=dataclasses.replace(system, controller=controller),
                     )
-                    jobs.append(Job(f"pd/{delay}/seed-{seed}", pd))
+                    jobs.append(Job(f"{row}/{delay}/seed-{seed}", pd))
             cells = [(method, delay) for method in self.methods for delay in self.delays]
             if self.delay_free_reference:
                 cells.append((self.methods[0], "none"))
@@ -238,6 +271,16 @@ class Grid:
             return cls(**values)
         except (TypeError, ValueError) as error:
             raise ValueError(f"{origin}: {error}") from None
+
+
+def pd_row(controller: str) -> str:
+    """The fixed-gain PD row of a classical controller: ``pd`` for hold, else ``pd-<name>``."""
+    return "pd" if controller == "hold" else "pd-" + controller.replace("+", "-")
+
+
+def is_pd_row(method: str) -> bool:
+    """Whether a row name is a fixed-gain PD row (no learned method's name starts ``pd-``)."""
+    return method == "pd" or method.startswith("pd-")
 
 
 def _text(value: Any) -> str:

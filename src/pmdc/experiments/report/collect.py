@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from pmdc.experiments.evaluation import Evaluation
-from pmdc.experiments.grids import Grid
+from pmdc.experiments.grids import Grid, is_pd_row
 from pmdc.experiments.rundir import (
     CONFIG,
     EVALUATION,
@@ -94,7 +94,7 @@ def _damage(run: Path, method: str) -> str | None:
         return f"{EVALUATION} cannot be read ({type(error).__name__})"
     if episodes != summary["eval_episodes"]:
         return f"{EVALUATION} holds {episodes} episodes, {SUMMARY} says {summary['eval_episodes']}"
-    if method == "pd":
+    if is_pd_row(method):
         return None
     path = run / METRICS
     try:

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pmdc.experiments.evaluation import Evaluation
-from pmdc.experiments.grids import Grid
+from pmdc.experiments.grids import Grid, is_pd_row
 from pmdc.experiments.report.collect import Cells, Run
 from pmdc.experiments.report.published import PAPER_EVALUATIONS, PAPER_TABLE_I, PAPER_TABLE_II
 from pmdc.experiments.report.statistics import (
@@ -35,6 +35,9 @@ LABELS = {
     "asac-no-age": "A-SAC, no ages",
     "sac": "SAC",
     "pd": "fixed-gain PD, grid-tuned",
+    "pd-extrapolation": "PD, extrapolation",
+    "pd-buffer": "PD, playout buffer",
+    "pd-buffer-extrapolation": "PD, buffer + extrapolation",
 }
 
 
@@ -196,10 +199,10 @@ def ordered_methods(grid: Grid, order: Sequence[str]) -> list[str]:
 
 
 def row_methods(grid: Grid) -> list[str]:
-    """The tables' rows: the learned methods in the report's order, then the PD."""
-    return ordered_methods(grid, ("pmdc", "pmdc-absp", "asac", "asac-no-age", "sac")) + (
-        ["pd"] if grid.pd_kp_grid else []
-    )
+    """The tables' rows: the learned methods in the report's order, then the PD rows."""
+    return ordered_methods(grid, ("pmdc", "pmdc-absp", "asac", "asac-no-age", "sac")) + [
+        row for row, _ in grid.pd_rows
+    ]
 
 
 def table_ii(
@@ -211,7 +214,7 @@ def table_ii(
     paper_rows, iqm_rows = [], []
     methods = row_methods(grid)
     if statistic == "final-episode":  # a training episode: the PD row has none
-        methods = [method for method in methods if method != "pd"]
+        methods = [method for method in methods if not is_pd_row(method)]
     for method in methods:
         paper_row, iqm_row = [method_label(grid, method)], [method_label(grid, method)]
         for delay in columns:
@@ -315,7 +318,7 @@ def table_failed_episodes(grid: Grid, cells: Cells) -> list[str]:
     """Per cell, each seed's count of failed training episodes, and the ensemble's peak variance."""
     labels = delay_labels(grid, grid.delays)
     rows = []
-    for method in (m for m in row_methods(grid) if m != "pd"):
+    for method in (m for m in row_methods(grid) if not is_pd_row(m)):
         row = [method_label(grid, method)]
         for delay in grid.delays:
             by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}
