@@ -174,6 +174,7 @@ class LocalSite(
         size = 5 if self.system.command == "gains+setpoint" else 2
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
         self._shape = (size,)
+        self._offsets = size == 5
         #: What the agent's view assumes was sent before the first step: mid-range gains, no
         #: offset (the forward link's own initial packet holds the same gains).
         self.initial_action = np.zeros(size, dtype=np.float32)
@@ -210,17 +211,26 @@ class LocalSite(
         if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
             raise ValueError(f"action must be finite, got {values}")
         values = [v if -1.0 <= v <= 1.0 else (1.0 if v > 1.0 else -1.0) for v in values]
-        position = self._position  # the local arm has not moved since the last observation
-        last_position = self._last_position
-        velocity = [
-            (now - last) * self._rate for now, last in zip(position, last_position, strict=True)
-        ]
+        x, y, z = position = self._position  # the local arm has not moved since the last step
+        last_x, last_y, last_z = self._last_position
+        rate = self._rate
         self._last_position = position
-        setpoint = position
-        if len(values) == 5:
+        if self._offsets:
             bound = self.system.offset_bound
-            setpoint = [x + bound * offset for x, offset in zip(position, values[2:5], strict=True)]
-        packet = np.array([*values[GAINS], *setpoint, *velocity, self._step])
+            setpoint = [x + bound * values[2], y + bound * values[3], z + bound * values[4]]
+        else:
+            setpoint = position
+        packet = np.array(
+            [
+                values[0],
+                values[1],
+                *setpoint,
+                (x - last_x) * rate,
+                (y - last_y) * rate,
+                (z - last_z) * rate,
+                self._step,
+            ]
+        )
         observation, reward, terminated, truncated, info = self.env.step(packet)
         self._step += 1
         info["command"] = packet
