@@ -16,11 +16,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import imageio.v3 as iio
 import numpy as np
 from PIL import Image, ImageDraw
 
 import pmdc
+from pmdc.experiments.video import episode_frames, write_video
 
 SEED = 10_000
 CONTROLLERS = (("hold", 50.0, 0.0), ("buffer", 55.0, 0.0))
@@ -36,24 +36,18 @@ def frames_of(controller: str, kp: float, kd: float) -> tuple[list[np.ndarray], 
         height=240,
     )
     action = env.unwrapped.gain_bounds.action_from_gains(kp, kd)
-    env.reset(seed=SEED)
-    frames, errors, done, last = [env.render()], [], False, {}
-    while not done:
-        *_, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        if "environment_info" in info:
-            last = info["environment_info"]
-            frames.append(env.render())
-            if not last["settling"]:
-                errors.append(last["tracking_error"])
-    env.close()
+    try:
+        frames, steps = episode_frames(env, lambda _: action, SEED)
+    finally:
+        env.close()
     label = f"{controller} (Kp {kp:g}, Kd {kd:g})"
     labelled = []
     for frame in frames:
         image = Image.fromarray(frame)
         ImageDraw.Draw(image).text((6, 4), label, fill=(0, 0, 0))
         labelled.append(np.asarray(image))
-    figures = {"tracking_mm": 1000 * float(np.mean(errors)), "remote": last["remote_success"]}
+    errors = [step["tracking_error"] for step in steps if not step["settling"]]
+    figures = {"tracking_mm": 1000 * float(np.mean(errors)), "remote": steps[-1]["remote_success"]}
     return labelled, figures
 
 
@@ -69,9 +63,9 @@ def main() -> None:
             f"{controller}: tracking error {figures['tracking_mm']:.1f} mm over the operator's "
             f"episode, remote success {bool(figures['remote'])}"
         )
-    stacked = np.stack([np.concatenate(pair, axis=0) for pair in zip(*clips, strict=True)])
-    iio.imwrite(args.out, stacked, plugin="FFMPEG", fps=25)
-    iio.imwrite(args.out.with_suffix(".gif"), stacked[::2, ::2, ::2], duration=80, loop=0)
+    stacked = [np.concatenate(pair, axis=0) for pair in zip(*clips, strict=True)]
+    write_video(stacked, args.out, fps=25)
+    write_video([frame[::2, ::2] for frame in stacked[::2]], args.out.with_suffix(".gif"), 12.5)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import pmdc
+from pmdc.cli import HELD_OUT_SEED
 from pmdc.delays import PRESETS
 from pmdc.envs.operators import OPERATORS
 from pmdc.envs.teleop import CONTROLLERS, TELEOP_SETTLE_STEPS
@@ -39,7 +40,6 @@ KP_GRID = tuple(float(kp) for kp in range(5, 65, 5))
 KD_GRID = (0.0, 1.25, 2.5, 5.0)
 TUNING_EPISODES = 5
 EVAL_EPISODES = 20
-HELD_OUT_SEED = 10_000
 #: The paper layout's fixed PD under the preset's delays: the row every controller is beside.
 PAPER_PD = "paper-layout-pd"
 ROWS = (*CONTROLLERS, PAPER_PD)

@@ -24,6 +24,13 @@ def check_integer(name: str, value: Any, *, minimum: int, maximum: int | None = 
     return int(value)
 
 
+def check_choice(name: str, value: Any, choices: Any) -> str:
+    """``value`` if it is one of ``choices``, else a one-line ``ValueError`` naming both."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    return value
+
+
 def check_seed(name: str, value: Any) -> int:
     """``value`` as a seed in ``[0, MAX_SEED]``, or a ``ValueError`` naming ``name``."""
     return check_integer(name, value, minimum=0, maximum=MAX_SEED)

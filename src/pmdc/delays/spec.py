@@ -45,6 +45,7 @@ from pmdc.delays.distributions import (
     UniformDelay,
     steps_from_milliseconds,
 )
+from pmdc.envs.teleop import LAYOUTS
 
 #: The forms one direction's delay may take, for error messages.
 DIRECTION_FORMS = (
@@ -55,7 +56,6 @@ _AMOUNT = r"\d+(?:\.\d+)?ms|\d+"
 _SINGLE = re.compile(rf"^({_AMOUNT})$")
 _RANGE = re.compile(rf"^({_AMOUNT})-({_AMOUNT})$")
 KEYS = ("preset", "action", "observation", "action_loss", "observation_loss", "layout")
-LAYOUTS = ("paper", "teleop")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -20,7 +20,7 @@ import numpy as np
 from pmdc.envs import teleop
 from pmdc.envs.operators import LocalObservation, OperatorLike, ResettableOperator
 from pmdc.envs.pd import GainBounds, pd_action
-from pmdc.validation import check_integer
+from pmdc.validation import check_choice, check_integer
 
 #: Both simulations integrate in steps of this length; a control period must be a multiple.
 PHYSICS_STEP_MS = 2
@@ -142,17 +142,17 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         settle_steps: int | None,
     ) -> None:
         """Check and keep the layout's settings (:mod:`pmdc.envs.teleop`)."""
-        self.layout = teleop.check_choice("layout", layout, teleop.LAYOUTS)
-        self.command = teleop.check_choice("command", command, teleop.COMMANDS)
-        self.scene = teleop.check_choice("observation", observation, teleop.OBSERVATIONS) == "scene"
+        self.layout = check_choice("layout", layout, teleop.LAYOUTS)
+        self.command = check_choice("command", command, teleop.COMMANDS)
+        self.scene = check_choice("observation", observation, teleop.OBSERVATIONS) == "scene"
         self.controller = teleop.CONTROLLERS[
-            teleop.check_choice("controller", controller, teleop.CONTROLLERS)
+            check_choice("controller", controller, teleop.CONTROLLERS)
         ]
-        if isinstance(offset_bound, bool) or not isinstance(offset_bound, (int, float)):
-            raise ValueError(
-                f"offset_bound must be a number of metres in (0, 1], got {offset_bound!r}"
-            )
-        if not 0.0 < offset_bound <= 1.0:
+        if (
+            isinstance(offset_bound, bool)
+            or not isinstance(offset_bound, (int, float))
+            or not 0.0 < offset_bound <= 1.0
+        ):
             raise ValueError(
                 f"offset_bound must be a number of metres in (0, 1], got {offset_bound!r}"
             )
@@ -193,12 +193,13 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         """The local end effector's position (m) and velocity (m/s) now, at the local site."""
         return self._arm_state("local")
 
-    def local_view(self) -> np.ndarray:
-        """The local part of the latest observation: position, velocity (and the scene).
+    @property
+    def latest_observation(self) -> np.ndarray:
+        """The observation the last ``reset`` or ``step`` returned (read it, do not change it).
 
-        In the teleop layout that is the local arm as it is now (its link has no delay).
+        In the teleop layout its local part (from index 6) is the local arm as it is now.
         """
-        return self._latest[6:].copy()
+        return self._latest
 
     # The two arms, supplied by a subclass.
 
@@ -255,8 +256,8 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         info = self._info(np.zeros(2))
         del info["kp"], info["kd"]  # no gains are applied before the first step
-        self._latest = self._observation()
-        return self._latest.copy(), info
+        self._latest = self._observation()  # a new array every step
+        return self._latest, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the gains (and, in the teleop layout, the setpoint) in ``action`` for one step.
@@ -314,7 +315,7 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         # The paper's fixed 50-step episodes, and then the settling steps.
         truncated = self._steps >= self.episode_steps + self.settle_steps
         self._latest = self._observation()
-        return self._latest.copy(), -info["tracking_error"], False, truncated, info
+        return self._latest, -info["tracking_error"], False, truncated, info
 
     def _packet_setpoint(self, packet: np.ndarray) -> np.ndarray:
         """The setpoint of the newest packet arrived, extrapolated if the controller does.

@@ -36,6 +36,7 @@ The classical controllers (``controller=``) are what a learned method must beat:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, SupportsFloat
 
@@ -105,30 +106,22 @@ def packet_space() -> gym.spaces.Box:
     return gym.spaces.Box(low, high, dtype=np.float64)
 
 
+Vector = Sequence[float] | np.ndarray
+
+
 def command_packet(
-    gain_action: np.ndarray, setpoint: np.ndarray, velocity: np.ndarray, sent: int
+    gain_action: Vector, setpoint: Vector, velocity: Vector, sent: int
 ) -> np.ndarray:
-    """One packet: the gain action, the setpoint, the operator's velocity, the send step."""
-    packet = np.empty(PACKET_SIZE)
-    packet[GAINS], packet[SETPOINT], packet[VELOCITY], packet[SENT] = (
-        gain_action,
-        setpoint,
-        velocity,
-        sent,
-    )
-    return packet
+    """One packet: the gain action, the setpoint, the operator's velocity, the send step.
+
+    Lists of floats are the fast input (the local site sends one packet a step); arrays work too.
+    """
+    return np.array([*gain_action, *setpoint, *velocity, sent], dtype=np.float64)
 
 
 def no_packet(gain_action: np.ndarray) -> np.ndarray:
     """The forward link's initial action: no setpoint yet (the remote holds its start)."""
     return command_packet(gain_action, np.zeros(3), np.zeros(3), -1)
-
-
-def check_choice(name: str, value: Any, choices: Any) -> str:
-    """``value`` if it is one of ``choices``, else a one-line ``ValueError`` naming both."""
-    if not isinstance(value, str) or value not in choices:
-        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
-    return value
 
 
 class LocalSite(
@@ -220,17 +213,8 @@ class LocalSite(
             setpoint = [x + bound * values[2], y + bound * values[3], z + bound * values[4]]
         else:
             setpoint = position
-        packet = np.array(
-            [
-                values[0],
-                values[1],
-                *setpoint,
-                (x - last_x) * rate,
-                (y - last_y) * rate,
-                (z - last_z) * rate,
-                self._step,
-            ]
-        )
+        velocity = [(x - last_x) * rate, (y - last_y) * rate, (z - last_z) * rate]
+        packet = command_packet(values[GAINS], setpoint, velocity, self._step)
         observation, reward, terminated, truncated, info = self.env.step(packet)
         self._step += 1
         info["command"] = packet
@@ -238,7 +222,7 @@ class LocalSite(
 
     def _with_local_now(self, observation: np.ndarray) -> np.ndarray:
         """``observation`` (the channel's own copy) with the local part as it is now."""
-        local = self.system._latest[self._local_start :]  # read, not kept: no copy needed
+        local = self.system.latest_observation[self._local_start :]  # read, not kept
         observation[self._local_start :] = local
         self._position = local[:3].tolist()
         return observation

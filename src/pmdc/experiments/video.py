@@ -31,6 +31,46 @@ def check_video_path(path: str | os.PathLike[str]) -> Path:
     return path
 
 
+def episode_frames(
+    env: Any, policy: Callable[[np.ndarray], np.ndarray], seed: int
+) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
+    """Run one episode of ``env`` (built with ``render_mode="rgb_array"``), rendering each step.
+
+    Returns:
+        A frame for the reset and for every environment step, and the environment's ``info`` of
+        each of those steps.
+    """
+    observation, _ = env.reset(seed=seed)
+    frames, steps, done = [env.render()], [], False
+    while not done:
+        observation, _, terminated, truncated, info = env.step(policy(observation))
+        done = terminated or truncated
+        if "environment_info" in info:  # a frame for each step the arms moved
+            frames.append(env.render())
+            steps.append(info["environment_info"])
+    return frames, steps
+
+
+def write_video(frames: list[np.ndarray], path: str | os.PathLike[str], fps: float) -> None:
+    """Write ``frames`` to an ``.mp4`` or ``.gif`` file, whole or not at all."""
+    import imageio.v3 as iio
+
+    path = check_video_path(path)
+    with atomic_path(path) as temporary:
+        if path.suffix == ".gif":
+            iio.imwrite(temporary, np.stack(frames), extension=".gif", duration=1000 / fps, loop=0)
+        else:
+            # The temporary file's name ends in .tmp: FFmpeg is told the container.
+            iio.imwrite(
+                temporary,
+                np.stack(frames),
+                extension=".mp4",
+                plugin="FFMPEG",
+                fps=fps,
+                output_params=["-f", "mp4"],
+            )
+
+
 def record_episode(
     env: Any,
     policy: Callable[[np.ndarray], np.ndarray],
@@ -48,29 +88,7 @@ def record_episode(
     Returns:
         The number of frames: the reset and every environment step.
     """
-    import imageio.v3 as iio
-
-    path = check_video_path(path)
-    observation, _ = env.reset(seed=seed)
-    frames = [env.render()]
-    done = False
-    while not done:
-        observation, _, terminated, truncated, info = env.step(policy(observation))
-        done = terminated or truncated
-        if "environment_info" in info:  # a frame for each step the arms moved
-            frames.append(env.render())
-    fps = env.unwrapped.metadata["render_fps"]
-    with atomic_path(path) as temporary:
-        if path.suffix == ".gif":
-            iio.imwrite(temporary, np.stack(frames), extension=".gif", duration=1000 / fps, loop=0)
-        else:
-            # The temporary file's name ends in .tmp: FFmpeg is told the container.
-            iio.imwrite(
-                temporary,
-                np.stack(frames),
-                extension=".mp4",
-                plugin="FFMPEG",
-                fps=fps,
-                output_params=["-f", "mp4"],
-            )
+    check_video_path(path)
+    frames, _ = episode_frames(env, policy, seed)
+    write_video(frames, path, env.unwrapped.metadata["render_fps"])
     return len(frames)
