@@ -1,16 +1,20 @@
 """Wall time of PMDC against SAC, and of PMDC-ABSP against PMDC, at the paper's three presets.
 
 The paper's Table I: PMDC/SAC 1.04-1.08 and ABSP/SBSP 1.38-2.22 over 80k-step runs. Each method
-here trains for ``--steps`` agent steps on ``pmdc/LocalRemotePush-v0`` with the paper's SAC
+here trains ``--seeds`` seeds together (``pmdc.experiments.train.train_seeds``, the path
+``pmdc reproduce`` takes: one batched update for all seeds' learners, and for PMDC one for all
+their ensembles) for ``--steps`` agent steps on ``pmdc/LocalRemotePush-v0`` with the paper's SAC
 settings but an earlier learning start (default 1,000, so that the steps measured are learning
-steps, which make up 75% of an 80k-step run), including PMDC's own model training. Methods run
-one after another within each round, ``--rounds`` rounds per preset, in one process, one
-thread; the ratios are of the median times. With ``--parallel-env`` every method steps its
-environment (and PMDC its predictor and ensemble training) in a second process while SAC
-updates (two cores per run). Prints each preset's steps/s and ratios, last the largest PMDC/SAC
-ratio.
+steps, which make up 75% of an 80k-step run), including PMDC's own model training, which starts
+after ``--model-learning-starts`` transitions (default 100; the paper's 1,000 of 80,000 steps).
+``--seeds 1`` is a one-seed run. Methods run one after another within each round, ``--rounds``
+rounds per preset, in one process, one thread; the ratios are of the median training-loop times
+(evaluation excluded). With ``--parallel-env`` every seed steps its environment (and PMDC its
+predictor and ensemble training) in a process of its own while SAC updates. Prints each
+preset's seed-steps/s and ratios, last the largest PMDC/SAC ratio.
 
     python benchmarks/method_overhead.py [--steps 3000] [--learning-starts 1000] [--rounds 3]
+                                         [--seeds 5] [--methods sac,pmdc,pmdc-absp]
                                          [--model-train-every 1] [--parallel-env]
                                          [--delays paper-90-130,paper-170-210,paper-250-290]
 """
@@ -20,29 +24,36 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import statistics
-import time
-
-import torch
+import tempfile
+from pathlib import Path
 
 import pmdc
-from pmdc.delays import PRESETS
-from pmdc.experiments.parallel import EnvProcess
-from pmdc.experiments.train import run_episode
-from pmdc.learning.sac import SAC, SAC_PRESETS
+from pmdc.experiments.sweep import PAPER_DELAYS
+from pmdc.experiments.train import RunConfig, train_seeds
 
 
 def seconds(method: str, delay: str, args: argparse.Namespace) -> float:
-    pmdc_kwargs = {"train_every": args.model_train_every} if method.startswith("pmdc") else None
-    build = EnvProcess if args.parallel_env else pmdc.make_env
-    env = build(args.env, delay=delay, method=method, seed=0, pmdc_kwargs=pmdc_kwargs)
-    config = dataclasses.replace(SAC_PRESETS["paper"], learning_starts=args.learning_starts)
-    agent = SAC(env.observation_space.shape[0], env.action_space.shape[0], config, seed=0)
-    start, steps, episode = time.perf_counter(), 0, 0
-    while steps < args.steps:
-        row, _ = run_episode(env, agent, config, episode, 0, steps)
-        steps, episode = row["env_steps"], episode + 1
-    env.close()
-    return (time.perf_counter() - start) / steps
+    """Seconds per seed-step of ``--seeds`` seeds of ``method`` trained together."""
+    settings = [
+        f"sac.learning_starts={args.learning_starts}",
+        f"pmdc.dynamics.learning_starts={args.model_learning_starts}",
+        f"pmdc.train_every={args.model_train_every}",
+    ]
+    base = RunConfig(
+        method=method,
+        delay=delay,
+        steps=args.steps,
+        env_id=args.env,
+        checkpoint_every=10 * args.steps,
+        eval_episodes=1,
+        parallel_env=args.parallel_env,
+    ).overridden(settings)
+    configs = [dataclasses.replace(base, seed=seed) for seed in range(args.seeds)]
+    with tempfile.TemporaryDirectory() as folder:
+        outs = [Path(folder) / f"seed-{seed}" for seed in range(args.seeds)]
+        summaries = train_seeds(configs, outs, progress=False)
+    wall = max(summary["wall_time"] for summary in summaries)
+    return wall / sum(summary["steps"] for summary in summaries)
 
 
 def main() -> None:
@@ -51,6 +62,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--learning-starts", type=int, default=1000)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--seeds", type=int, default=5, help="seeds trained together")
+    parser.add_argument("--methods", default="sac,pmdc,pmdc-absp", help="sac and pmdc, at least")
+    parser.add_argument("--model-learning-starts", type=int, default=100)
     parser.add_argument(
         "--model-train-every",
         type=int,
@@ -62,26 +76,28 @@ def main() -> None:
         action="store_true",
         help="step each environment in a second process while SAC updates",
     )
-    delays = [name for name in PRESETS if name != "none"]
+    delays = list(PAPER_DELAYS)
     parser.add_argument("--delays", default=",".join(delays), help="(default: %(default)s)")
     args = parser.parse_args()
     chosen = [name for name in args.delays.split(",") if name]
+    methods = [name for name in args.methods.split(",") if name]
+    if not {"sac", "pmdc"} <= set(methods) or set(methods) - {"sac", "pmdc", "pmdc-absp"}:
+        parser.error(
+            f"--methods must hold sac and pmdc, and may add pmdc-absp; got {args.methods!r}"
+        )
     if not chosen or set(chosen) - set(delays):
         parser.error(f"--delays must be names from {delays}, got {args.delays!r}")
-    torch.set_num_threads(1)
-    torch.set_flush_denormal(True)
-
     worst = 0.0
     for delay in chosen:
-        times: dict[str, list[float]] = {"sac": [], "pmdc": [], "pmdc-absp": []}
+        times: dict[str, list[float]] = {method: [] for method in methods}
         for _ in range(args.rounds):
             for method, values in times.items():
                 values.append(seconds(method, delay, args))
         per_step = {method: statistics.median(values) for method, values in times.items()}
         pmdc_sac = per_step["pmdc"] / per_step["sac"]
-        absp_sbsp = per_step["pmdc-absp"] / per_step["pmdc"]
+        absp_sbsp = per_step.get("pmdc-absp", float("nan")) / per_step["pmdc"]
         worst = max(worst, pmdc_sac)
-        rates = ", ".join(f"{m} {1 / s:.1f} steps/s" for m, s in per_step.items())
+        rates = ", ".join(f"{m} {1 / s:.1f} seed-steps/s" for m, s in per_step.items())
         print(f"{delay}: {rates}; PMDC/SAC {pmdc_sac:.3f}, ABSP/SBSP {absp_sbsp:.3f}", flush=True)
     print(f"largest PMDC/SAC wall-time ratio: {worst:.3f} (paper: 1.04-1.08)")
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 import time
 
 import numpy as np
@@ -27,36 +28,38 @@ import torch
 
 import pmdc
 from pmdc.experiments.evaluation import evaluate
-from pmdc.experiments.parallel import EnvProcess
-from pmdc.experiments.train import run_episode
-from pmdc.learning.sac import SAC, SACConfig
+from pmdc.experiments.runs import load_run
+from pmdc.experiments.train import RunConfig, train
 
 
 def train_ours(
     args: argparse.Namespace, seed: int, bf16: bool, parallel: bool
 ) -> tuple[float, float]:
-    torch.set_flush_denormal(True)
-    build = EnvProcess if parallel else pmdc.make_env
-    env = build(args.env, delay=args.delay, method="sac", seed=seed)
-    config = SACConfig(
-        buffer_size=args.buffer,
-        learning_starts=args.learning_starts,
-        batch_size=args.batch,
-        bf16=bf16,
+    """``pmdc train``'s loop (one seed) with the given settings; steps/s and final reward."""
+    config = RunConfig(
+        method="sac",
+        delay=args.delay,
+        steps=args.steps,
+        seed=seed,
+        env_id=args.env,
+        checkpoint_every=10 * args.steps,
+        eval_episodes=1,
+        parallel_env=parallel,
+    ).overridden(
+        [
+            f"sac.buffer_size={args.buffer}",
+            f"sac.learning_starts={args.learning_starts}",
+            f"sac.batch_size={args.batch}",
+            f"sac.bf16={bf16}",
+        ]
     )
-    agent = SAC(env.observation_space.shape[0], env.action_space.shape[0], config, seed=seed)
-    start, steps, episode = time.perf_counter(), 0, 0
-    while steps < args.steps:
-        row, _ = run_episode(env, agent, config, episode, seed, steps)
-        steps, episode = row["env_steps"], episode + 1
-    rate = steps / (time.perf_counter() - start)
-
-    def policy(observation: np.ndarray) -> np.ndarray:
-        return agent.act(observation, deterministic=True)
-
-    reward = evaluate(env, policy, args.eval_episodes, seed=1234).summary()["eval_reward_mean"]
+    with tempfile.TemporaryDirectory() as folder:
+        summary = train(config, folder, progress=False)
+        run = load_run(folder)
+    env = pmdc.make_env(args.env, delay=args.delay, method="sac", seed=seed)
+    reward = evaluate(env, run.policy, args.eval_episodes, seed=1234).summary()["eval_reward_mean"]
     env.close()
-    return rate, reward
+    return summary["steps"] / summary["wall_time"], reward
 
 
 def train_sb3(args: argparse.Namespace, seed: int) -> tuple[float, float]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,12 +24,13 @@ from pmdc.experiments.baseline import (
 )
 from pmdc.experiments.blocks import blocks, copy_blocks
 from pmdc.experiments.grids import GRIDS, Grid, load_grid
+from pmdc.experiments.lockstep import SeedFailures
 from pmdc.experiments.report import BLOCKS as REPORT_BLOCKS
 from pmdc.experiments.report import write_report
 from pmdc.experiments.rundir import CHECKPOINT, atomic_write_text
 from pmdc.experiments.runs import load_run
 from pmdc.experiments.sweep import BACKENDS, ERROR_FILE, Outcome, run_sweep
-from pmdc.experiments.train import RunConfig, train
+from pmdc.experiments.train import RunConfig, train, train_seeds
 from pmdc.experiments.video import check_video_path, record_episode
 from pmdc.learning.dynamics import EnsembleDivergence
 from pmdc.learning.sac import SAC_PRESETS
@@ -206,8 +208,17 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--method", default="pmdc", choices=METHODS, help="(default: %(default)s)")
     _add_delay_arguments(train, default="paper-250-290")
     train.add_argument("--steps", type=int, default=80_000, help="agent steps (default: 80000)")
-    train.add_argument("--seed", type=int, default=0, help="the run's seed (default: 0)")
-    train.add_argument("--out", required=True, help="run directory")
+    seeds = train.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=int, default=0, help="the run's seed (default: 0)")
+    seeds.add_argument(
+        "--seeds",
+        type=_seed_list,
+        default=None,
+        metavar="LIST",
+        help="train these seeds together in one process, e.g. 0-4 or 0,2,5 (batched networks, "
+        "each seed exactly as alone); --out then holds a run directory seed-<s> for each",
+    )
+    train.add_argument("--out", required=True, help="run directory (with --seeds: their folder)")
     train.add_argument(
         "--env",
         default="pmdc/LocalRemotePush-v0",
@@ -261,6 +272,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reproduce.add_argument(
         "--workers", type=int, default=None, help="parallel runs (default: one per CPU)"
+    )
+    reproduce.add_argument(
+        "--seeds-per-process",
+        type=int,
+        default=None,
+        help="the most seeds of a cell trained together in one process (default: all of a "
+        "cell's, split while there are fewer processes than workers)",
     )
     reproduce.add_argument(
         "--env", default=None, choices=pmdc.ENV_IDS, help="override the grid's system"
@@ -338,6 +356,8 @@ def _train(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         parallel_env=args.parallel_env,
     ).overridden([*overrides, f"run.delay={_delay_spec(args).text}"])
+    if args.seeds is not None:
+        return _train_seeds(args, config)
     finished = (Path(args.out) / "summary.json").is_file()
     if args.resume and not finished and not (Path(args.out) / CHECKPOINT).is_file():
         print(f"pmdc train: no checkpoint in {args.out}; starting from step 0", file=sys.stderr)
@@ -346,8 +366,49 @@ def _train(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"pmdc train: interrupted; continue with --resume --out {args.out}", file=sys.stderr)
         return 130
+    _print_summary(config, summary)
+    return 0
+
+
+def _train_seeds(args: argparse.Namespace, config: RunConfig) -> int:
+    configs = [dataclasses.replace(config, seed=seed) for seed in args.seeds]
+    outs = [Path(args.out) / f"seed-{seed}" for seed in args.seeds]
+    try:
+        summaries = train_seeds(configs, outs, resume=args.resume, progress=args.progress)
+    except KeyboardInterrupt:
+        print(f"pmdc train: interrupted; continue with --resume --out {args.out}", file=sys.stderr)
+        return 130
+    except SeedFailures as failures:
+        for seed, summary in sorted(failures.summaries.items()):
+            _print_summary(dataclasses.replace(config, seed=seed), summary)
+        print(f"pmdc train: {failures}", file=sys.stderr)
+        return 1
+    for each, summary in zip(configs, summaries, strict=True):
+        _print_summary(each, summary)
+    return 0
+
+
+def _seed_list(text: str) -> list[int]:
+    """``0-4`` or ``0,2,5`` (or both: ``0-2,7``) as seeds, each once, in order."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            first, _, last = part.strip().partition("-")
+            seeds += range(int(first), int(last or first) + 1)
+    except ValueError:
+        seeds = []
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(
+            f"--seeds must be non-negative seeds as ranges and commas, each once, such as 0-4 "
+            f"or 0,2,5; got {text!r}"
+        )
+    return seeds
+
+
+def _print_summary(config: RunConfig, summary: dict[str, Any]) -> None:
+    seed = f" seed {config.seed}" if config.seed else ""
     print(
-        f"{args.method} under {config.delay}: {summary['steps']} steps in "
+        f"{config.method} under {config.delay}{seed}: {summary['steps']} steps in "
         f"{summary['wall_time']:.0f} s; deterministic evaluation over "
         f"{summary['eval_episodes']} episodes: reward per step "
         f"{summary['eval_reward_mean']:.4f} ± {summary['eval_reward_std']:.4f}"
@@ -358,7 +419,6 @@ def _train(args: argparse.Namespace) -> int:
             f"operator's episode, {summary['eval_setpoint_error']:.4f} m against the setpoint "
             f"held, remote success {summary['eval_remote_success']:.0%}"
         )
-    return 0
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -384,6 +444,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             backend=args.backend,
             workers=args.workers,
             address=args.address,
+            seeds_per_process=args.seeds_per_process,
             on_outcome=progress,
         )
     except KeyboardInterrupt as stop:

@@ -1,6 +1,7 @@
 """What reaches the learners: the ensemble's transitions and SAC's bootstrap flags, exactly."""
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -10,8 +11,11 @@ import torch
 
 from pmdc.correction.wrappers import PredictiveDelayCorrection
 from pmdc.delays import RandomDelay
-from pmdc.experiments.train import run_episode
+from pmdc.experiments.lockstep import SeedRun
+from pmdc.experiments.train import RunConfig
 from pmdc.learning.sac import SAC, SAC_PRESETS
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 
 class ActionEchoEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -76,17 +80,27 @@ def _agent(obs_dim: int, **config: Any) -> SAC:
     return SAC(obs_dim, 1, dataclasses.replace(SAC_PRESETS["quick"], **config), seed=0)
 
 
-def test_termination_is_stored_and_truncation_is_not() -> None:
-    agent = _agent(2)
-    config = SAC_PRESETS["quick"]
+def _stored_terminations(env: gym.Env[Any, Any], out: Path) -> list[float]:
+    """Run one episode through the training loop's per-seed record; the flags it stored."""
+    out.mkdir()
+    config = RunConfig(method="sac", delay="none", env_id=POINT_MASS, preset="quick")
+    run = SeedRun(config, out, None, env)
+    run.begin_episode()
+    done = False
+    while not done:
+        action = run.agent.random_action()
+        result = env.step(action)
+        run.record(action, result)
+        done = result[2] or result[3]
+    run.close()
+    return run.agent.buffer.terminations[: run.agent.buffer.size, 0].tolist()
+
+
+def test_termination_is_stored_and_truncation_is_not(tmp_path: Path) -> None:
     truncating = RandomDelay(ActionEchoEnv(length=20), 0, 0, seed=0)
-    run_episode(truncating, agent, config, episode=0, seed=0, steps=0)
-    assert agent.buffer.size == 20
-    assert float(agent.buffer.terminations[:20].sum()) == 0.0
+    assert _stored_terminations(truncating, tmp_path / "truncating") == [0.0] * 20
     terminating = RandomDelay(ActionEchoEnv(length=20, terminate_at=7), 0, 0, seed=0)
-    run_episode(terminating, agent, config, episode=1, seed=0, steps=20)
-    flags = agent.buffer.terminations[20 : agent.buffer.size, 0].tolist()
-    assert flags == [0.0] * 6 + [1.0]
+    assert _stored_terminations(terminating, tmp_path / "terminating") == [0.0] * 6 + [1.0]
 
 
 @pytest.mark.parametrize("terminated", [True, False])
@@ -102,7 +116,7 @@ def test_a_terminated_transition_is_not_bootstrapped(terminated: bool) -> None:
         agent.update()
     with torch.no_grad():
         observation = torch.as_tensor(state, dtype=torch.float32)[None]
-        q = agent._q(agent.critics, observation, torch.zeros((1, 1))).min().item()
+        q = agent.q_values(observation, torch.zeros((1, 1))).min().item()
     if terminated:
         assert q == pytest.approx(-1.0, abs=0.05)
     else:

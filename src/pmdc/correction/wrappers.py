@@ -41,7 +41,11 @@ class PredictiveDelayCorrection(
     ``train_every`` agent steps the wrapper then takes ``gradient_steps`` gradient steps, once
     the buffer holds ``learning_starts`` transitions. ``train_every=0`` switches the steps off
     (the buffer still fills, and :meth:`train_model` lets the caller drive training);
-    ``learn=False`` freezes the model altogether. A learning PMDC environment changes as its
+    ``learn=False`` freezes the model altogether. ``defer_training=True`` keeps the schedule but
+    leaves its gradient steps to the caller: they add up in ``due_gradient_steps``, which a
+    trainer of several seeds takes (:meth:`take_due_gradient_steps`) to train their ensembles
+    as one batched network (:func:`pmdc.learning.dynamics.train_ensembles`). A learning PMDC
+    environment changes as its
     model learns, so the same seed gives the same episode only with ``learn=False`` or from the
     same model state.
 
@@ -62,6 +66,7 @@ class PredictiveDelayCorrection(
         train_every: agent steps between training calls (0: never).
         gradient_steps: gradient steps per training call.
         learn: collect transitions and train at all (``False``: a frozen model).
+        defer_training: count the scheduled gradient steps instead of taking them.
         seed: seeds the default ensemble.
 
     Example:
@@ -86,6 +91,7 @@ class PredictiveDelayCorrection(
         train_every: int = 1,
         gradient_steps: int = 1,
         learn: bool = True,
+        defer_training: bool = False,
         seed: int = 0,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
@@ -94,6 +100,7 @@ class PredictiveDelayCorrection(
             train_every=train_every,
             gradient_steps=gradient_steps,
             learn=learn,
+            defer_training=defer_training,
             seed=seed,
         )
         gym.Wrapper.__init__(self, env)
@@ -133,6 +140,8 @@ class PredictiveDelayCorrection(
         self.predictor = PREDICTORS[predictor](model, self.alpha, channel.initial_action)
         self.train_every, self.gradient_steps = int(train_every), int(gradient_steps)
         self.learn = bool(learn)
+        self.defer_training = bool(defer_training)
+        self.due_gradient_steps = 0
         self.history_length = channel.stochastic_range
         self.observation_space = gym.spaces.Box(
             low=np.concatenate(
@@ -147,7 +156,7 @@ class PredictiveDelayCorrection(
         self._step = 0
         self._latest_time = 0
         self._observed: dict[int, np.ndarray] = {}  # recent real states by time, for the model
-        self._last_loss = float("nan")
+        self.last_model_loss = float("nan")
         self._predicted = False
 
     def reset(
@@ -181,7 +190,10 @@ class PredictiveDelayCorrection(
         if self.history_length:
             self._history.append(np.array(action, dtype=np.float64))  # a copy
         if self.learn and self.train_every and self._step % self.train_every == 0:
-            self.train_model(self.gradient_steps)
+            if self.defer_training:
+                self.due_gradient_steps += self.gradient_steps
+            else:
+                self.train_model(self.gradient_steps)
         reward = self.reward_fn(prediction)
         return self._augmented(prediction), reward, terminated, truncated, self._info(info)
 
@@ -212,8 +224,13 @@ class PredictiveDelayCorrection(
                 loss = self.model.train_step()
                 if loss is None:
                     break
-                self._last_loss = loss
+                self.last_model_loss = loss
         return loss
+
+    def take_due_gradient_steps(self) -> int:
+        """The gradient steps deferred since the last call (``defer_training``), now owed."""
+        due, self.due_gradient_steps = self.due_gradient_steps, 0
+        return due
 
     def _augmented(self, prediction: np.ndarray) -> np.ndarray:
         if not self.history_length:
@@ -226,6 +243,6 @@ class PredictiveDelayCorrection(
             # No model call this step (the state was observed, not predicted): no spread.
             variance = float(self.model.last_variance) if self._predicted else 0.0
             extra["ensemble_variance"] = variance
-        if not np.isnan(self._last_loss):
-            extra["model_loss"] = self._last_loss
+        if not np.isnan(self.last_model_loss):
+            extra["model_loss"] = self.last_model_loss
         return {**info, **extra}

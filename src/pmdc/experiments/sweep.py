@@ -3,14 +3,20 @@
 A sweep directory holds ``sweep.json`` (the grid and the seeds asked for) and one run directory
 per job, named ``<method>/<delay>/seed-<s>``. Running a sweep again skips the finished runs
 (those with a ``summary.json``) and resumes the others from their checkpoints, so a sweep killed
-at any moment loses at most each run's work since its last checkpoint. Every job runs in its own
-process with one intra-op thread.
+at any moment loses at most each run's work since its last checkpoint.
+
+The learned runs of one grid cell (its seeds) train together in one process, in lockstep
+(:func:`pmdc.experiments.train.train_seeds`): their networks run as one batched network, which
+pays PyTorch's per-operation overhead once for them all. :func:`pack_jobs` splits the cells so
+that every worker has a process to run; each process has one intra-op thread.
 
 What a sweep runs is a :class:`~pmdc.experiments.grids.Grid`, read from a TOML file.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -74,6 +80,86 @@ def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
         (run / ERROR_FILE).write_text(traceback.format_exc())
         return Outcome(job.name, "failed", time.perf_counter() - start, f"{error}")
     return Outcome(job.name, "done", time.perf_counter() - start)
+
+
+def run_pack(jobs: Sequence[Job], root: str | os.PathLike[str]) -> list[Outcome]:
+    """Run (or resume) a pack of jobs (:func:`pack_jobs`); each job's outcome.
+
+    A pack is one fixed-gain job, or seeds of one learned cell, trained together. An error is
+    recorded in its run's ``error.txt``, not raised.
+    """
+    from pmdc.experiments.lockstep import SeedFailures
+    from pmdc.experiments.train import train_seeds
+
+    if len(jobs) == 1:
+        return [run_job(jobs[0], root)]
+    runs = [Path(root) / job.name for job in jobs]
+    outcomes = {
+        job.name: Outcome(job.name, "skipped")
+        for job, run in zip(jobs, runs, strict=True)
+        if is_finished(run)
+    }
+    pending = [(job, run) for job, run in zip(jobs, runs, strict=True) if job.name not in outcomes]
+    for _, run in pending:
+        (run / ERROR_FILE).unlink(missing_ok=True)  # an earlier failure is being retried
+    start = time.perf_counter()
+    errors: dict[str, str] = {}
+    try:
+        train_seeds(
+            [job.config for job, _ in pending],  # type: ignore[misc]
+            [run for _, run in pending],
+            resume=True,
+            progress=False,
+        )
+    except SeedFailures as failures:
+        for job, _ in pending:
+            error = failures.failures.get(job.config.seed)
+            if error is not None:
+                errors[job.name] = "".join(traceback.format_exception(error))
+    except Exception:
+        errors = {job.name: traceback.format_exc() for job, _ in pending}
+    seconds = time.perf_counter() - start
+    for job, run in pending:
+        if job.name in errors:
+            run.mkdir(parents=True, exist_ok=True)
+            (run / ERROR_FILE).write_text(errors[job.name])
+            message = errors[job.name].strip().splitlines()[-1]
+            outcomes[job.name] = Outcome(job.name, "failed", seconds, message)
+        else:
+            outcomes[job.name] = Outcome(job.name, "done", seconds)
+    return [outcomes[job.name] for job in jobs]
+
+
+def pack_jobs(
+    jobs: Sequence[Job], workers: int, seeds_per_process: int | None = None
+) -> list[list[Job]]:
+    """The jobs in packs, each run by one process: the seeds of one learned cell together.
+
+    A fixed-gain job is a pack of its own. A cell's seeds are one pack of at most
+    ``seeds_per_process``; by default all of them, split further (the largest pack in halves)
+    while there are fewer packs than ``workers``, so that no core waits for want of a process.
+    """
+    cells: dict[str, list[Job]] = {}
+    packs: list[list[Job]] = []
+    for job in jobs:
+        if isinstance(job.config, RunConfig):
+            key = json.dumps(dataclasses.replace(job.config, seed=0).as_dict(), sort_keys=True)
+            if key not in cells:
+                cells[key] = []
+                packs.append(cells[key])
+            cells[key].append(job)
+        else:
+            packs.append([job])
+    size = seeds_per_process or max((len(pack) for pack in packs), default=1)
+    packs = [pack[i : i + size] for pack in packs for i in range(0, len(pack), size)]
+    while seeds_per_process is None and len(packs) < workers:
+        largest = max(range(len(packs)), key=lambda i: len(packs[i]), default=None)
+        if largest is None or len(packs[largest]) < 2:
+            break
+        pack = packs.pop(largest)
+        half = (len(pack) + 1) // 2
+        packs[largest:largest] = [pack[:half], pack[half:]]
+    return packs
 
 
 def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -> list[Job]:
@@ -151,6 +237,7 @@ def run_sweep(
     backend: str = "local",
     workers: int | None = None,
     address: str | None = None,
+    seeds_per_process: int | None = None,
     on_outcome: Callable[[Outcome], None] | None = None,
 ) -> list[Outcome]:
     """Run every unfinished job of ``grid`` into the sweep directory ``out``.
@@ -163,6 +250,8 @@ def run_sweep(
             workers must see ``out`` at the same path: a shared file system).
         workers: parallel jobs (default: the CPU count on ``local``, the cluster's on ``ray``).
         address: the Ray cluster to join (``ray`` only; default: start a local one).
+        seeds_per_process: the most seeds of a cell trained together (:func:`pack_jobs`;
+            default: a cell's seeds, split while there are fewer processes than workers).
         on_outcome: called as each job ends.
 
     Returns:
@@ -177,6 +266,8 @@ def run_sweep(
         check_integer("workers", workers, minimum=1)
     if seeds is not None:
         check_integer("seeds", seeds, minimum=1, maximum=MAX_SEEDS)
+    if seeds_per_process is not None:
+        check_integer("seeds_per_process", seeds_per_process, minimum=1)
     if address is not None and backend != "ray":
         raise ValueError(f"address is for the ray backend only, got backend {backend!r}")
     if backend == "ray":
@@ -191,7 +282,9 @@ def run_sweep(
         # The sweep's own (a report's are its own business, its runs clean theirs).
         (out / f"{SWEEP_FILE}.tmp").unlink(missing_ok=True)
         jobs = prepare(grid, out, seeds)
-        return _run_jobs(jobs, str(out.resolve()), backend, workers, address, on_outcome)
+        return _run_jobs(
+            jobs, str(out.resolve()), backend, workers, address, seeds_per_process, on_outcome
+        )
 
 
 @contextmanager
@@ -215,9 +308,10 @@ def _run_jobs(
     backend: str,
     workers: int | None,
     address: str | None,
+    seeds_per_process: int | None,
     on_outcome: Callable[[Outcome], None] | None,
 ) -> list[Outcome]:
-    """Run the unfinished ``jobs`` on ``backend``; every job's outcome, in order."""
+    """Run the unfinished ``jobs`` on ``backend``, in packs; every job's outcome, in order."""
     report = on_outcome or (lambda outcome: None)
     outcomes: dict[str, Outcome] = {}
     pending = []
@@ -227,8 +321,14 @@ def _run_jobs(
             report(outcomes[job.name])
         else:
             pending.append(job)
-    runner = _run_local if backend == "local" else _run_ray
-    for outcome in runner(pending, root, workers, address):
+    if backend == "local":
+        slots = workers or len(os.sched_getaffinity(0))
+        runner = _run_local
+    else:
+        slots = workers or 1  # a cluster's size is not known before it starts
+        runner = _run_ray
+    packs = pack_jobs(pending, slots, seeds_per_process)
+    for outcome in runner(packs, root, workers, address):
         outcomes[outcome.name] = outcome
         report(outcome)
     return [outcomes[job.name] for job in jobs]
@@ -253,9 +353,9 @@ def _watch_lifeline(lifeline: Any) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _local_worker(job: Job, root: str, connection: Any, lifeline: Any) -> None:
+def _local_worker(pack: list[Job], root: str, connection: Any, lifeline: Any) -> None:
     _watch_lifeline(lifeline)
-    connection.send(run_job(job, root))
+    connection.send(run_pack(pack, root))
     connection.close()
 
 
@@ -284,12 +384,12 @@ def _terminate_on_sigterm() -> Iterator[None]:
 
 
 def _run_local(
-    jobs: Sequence[Job], root: str, workers: int | None, address: str | None
+    packs: Sequence[list[Job]], root: str, workers: int | None, address: str | None
 ) -> Iterator[Outcome]:
-    """One process per job, ``workers`` at a time; on an interrupt, every worker is stopped.
+    """One process per pack, ``workers`` at a time; on an interrupt, every worker is stopped.
 
-    Each worker sends its outcome through a pipe of its own; a worker that ends without one
-    (killed, out of memory) is a failed job, recorded in its run's ``error.txt``.
+    Each worker sends its outcomes through a pipe of its own; a worker that ends without them
+    (killed, out of memory) failed its jobs, recorded in their runs' ``error.txt``.
     """
     context = multiprocessing.get_context("forkserver")
     # Workers run the code the forkserver loaded when the sweep began: the modules a job needs
@@ -297,6 +397,7 @@ def _run_local(
     context.set_forkserver_preload(
         [
             "pmdc.experiments.sweep",
+            "pmdc.experiments.train",
             "pmdc.correction.wrappers",
             "pmdc.envs.local_remote",
             "pmdc.envs.point_mass",
@@ -305,24 +406,24 @@ def _run_local(
     )
     limit = workers or len(os.sched_getaffinity(0))
     lifeline, lifeline_end = context.Pipe(duplex=False)  # the sweep keeps the only writing end
-    queue = list(jobs)
-    running: dict[Any, tuple[Job, Any, Any]] = {}  # process sentinel -> (job, process, pipe)
+    queue = list(packs)
+    running: dict[Any, tuple[list[Job], Any, Any]] = {}  # sentinel -> (pack, process, pipe)
     with _terminate_on_sigterm():
         try:
             while queue or running:
                 while queue and len(running) < limit:
-                    job = queue.pop(0)
+                    pack = queue.pop(0)
                     reader, writer = context.Pipe(duplex=False)
                     process = context.Process(
-                        target=_local_worker, args=(job, root, writer, lifeline), daemon=True
+                        target=_local_worker, args=(pack, root, writer, lifeline), daemon=True
                     )
                     process.start()
                     writer.close()
-                    running[process.sentinel] = (job, process, reader)
+                    running[process.sentinel] = (pack, process, reader)
                 ready = multiprocessing.connection.wait(list(running))
                 for sentinel in ready:
-                    job, process, reader = running.pop(sentinel)
-                    yield _outcome_of(job, process, reader, root)
+                    pack, process, reader = running.pop(sentinel)
+                    yield from _outcomes_of(pack, process, reader, root)
         finally:
             for _, process, _ in running.values():
                 process.terminate()
@@ -332,30 +433,32 @@ def _run_local(
             lifeline.close()
 
 
-def _outcome_of(job: Job, process: Any, reader: Any, root: str) -> Outcome:
-    """What an ended worker sent, or a failed outcome if it died before sending it."""
-    outcome: Outcome | None = None
+def _outcomes_of(pack: list[Job], process: Any, reader: Any, root: str) -> list[Outcome]:
+    """What an ended worker sent, or failed outcomes if it died before sending them."""
+    outcomes: list[Outcome] | None = None
     try:
         if reader.poll():
-            outcome = reader.recv()
+            outcomes = reader.recv()
     except (EOFError, OSError):
-        outcome = None
+        outcomes = None
     finally:
         reader.close()
     process.join()
-    if outcome is None:
+    if outcomes is None:
         error = f"worker exited with code {process.exitcode} before finishing"
-        run = Path(root) / job.name
-        run.mkdir(parents=True, exist_ok=True)
-        (run / ERROR_FILE).write_text(error + "\n")
-        outcome = Outcome(job.name, "failed", error=error)
-    return outcome
+        outcomes = []
+        for job in pack:
+            run = Path(root) / job.name
+            run.mkdir(parents=True, exist_ok=True)
+            (run / ERROR_FILE).write_text(error + "\n")
+            outcomes.append(Outcome(job.name, "failed", error=error))
+    return outcomes
 
 
 def _run_ray(
-    jobs: Sequence[Job], root: str, workers: int | None, address: str | None
+    packs: Sequence[list[Job]], root: str, workers: int | None, address: str | None
 ) -> Iterator[Outcome]:
-    """Each job a Ray task of one CPU; results land under ``root`` on the shared file system."""
+    """Each pack a Ray task of one CPU; results land under ``root`` on the shared file system."""
     import ray
 
     started_here = not ray.is_initialized()
@@ -364,20 +467,21 @@ def _run_ray(
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
-    task = ray.remote(num_cpus=1, max_retries=0)(run_job)
-    limit = workers or len(jobs) or 1
-    queue, running = list(jobs), dict[Any, Job]()
+    task = ray.remote(num_cpus=1, max_retries=0)(run_pack)
+    limit = workers or len(packs) or 1
+    queue, running = list(packs), dict[Any, list[Job]]()
     try:
         while queue or running:
             while queue and len(running) < limit:
-                job = queue.pop(0)
-                running[task.remote(job, root)] = job
+                pack = queue.pop(0)
+                running[task.remote(pack, root)] = pack
             ready, _ = ray.wait(list(running), num_returns=1)
-            job = running.pop(ready[0])
+            pack = running.pop(ready[0])
             try:
-                yield ray.get(ready[0])
+                yield from ray.get(ready[0])
             except ray.exceptions.RayError as error:  # the task's worker died
-                yield Outcome(job.name, "failed", error=str(error).splitlines()[0])
+                message = str(error).splitlines()[0]
+                yield from (Outcome(job.name, "failed", error=message) for job in pack)
     finally:
         for reference in running:
             ray.cancel(reference, force=True)

@@ -18,6 +18,10 @@ channel with a seed drawn from ``(seed, k)``, and the learner's generator is che
 run of N steps resumed to 2N gives the same metrics as 2N steps straight (wall times aside).
 ``steps`` is a lower bound: a run stops at the end of the episode in which it reaches it, since
 checkpoints are taken between episodes.
+
+:func:`train_seeds` trains several seeds of one configuration in one process, in lockstep
+(:mod:`pmdc.experiments.lockstep`); each writes its run directory as :func:`train` does, and
+learns what it learns alone (the same arithmetic: ``tests/experiments/test_lockstep.py``).
 """
 
 from __future__ import annotations
@@ -27,32 +31,26 @@ import dataclasses
 import json
 import os
 import shutil
-import sys
-import threading
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 import pmdc
 from pmdc.delays import parse_delay
 from pmdc.envs.base import substeps_for
-from pmdc.experiments.evaluation import episode_seed, evaluate
-from pmdc.experiments.parallel import EnvProcess, check_can_start, on_env
+from pmdc.experiments.lockstep import METRIC_COLUMNS, SeedFailures, SeedRun, run_lockstep
+from pmdc.experiments.parallel import EnvProcess, check_can_start
 from pmdc.experiments.rundir import (
     CHECKPOINT,
     CONFIG,
-    EVALUATION,
     LOCK,
     METRICS,
     SUMMARY,
-    atomic_path,
     atomic_write_json,
-    atomic_write_text,
     checked_directory,
     exclusive,
     read_json,
@@ -65,24 +63,13 @@ from pmdc.experiments.settings import (
     parse_assignment,
     setting_keys,
 )
-from pmdc.learning.dynamics import EnsembleDivergence, EnsembleDynamics
-from pmdc.learning.sac import SAC, SAC_PRESETS, SACConfig
+from pmdc.learning.sac import SAC_PRESETS, SACConfig
 from pmdc.make import METHODS, make_env
 from pmdc.numbers_csv import is_number
 from pmdc.validation import check_integer, check_seed
 
 #: Settings a resumed run may change: they do not alter what is learnt.
 RESUMABLE_CHANGES = ("steps", "checkpoint_every", "eval_episodes")
-
-METRIC_COLUMNS = [
-    "episode",
-    "env_steps",
-    "episode_reward",
-    "mean_tracking_error",
-    "wall_time",
-    "model_evaluations",
-    "ensemble_variance",
-]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -182,24 +169,6 @@ class RunConfig:
     def as_dict(self) -> dict[str, Any]:
         """The resolved configuration, as ``config.json`` stores it."""
         return dataclasses.asdict(self)
-
-
-class _Progress:
-    """A tqdm bar with steps/s, the latest episode reward and the ETA; silent off a terminal."""
-
-    def __init__(self, total: int, initial: int, enabled: bool | None) -> None:
-        from tqdm import tqdm
-
-        enabled = sys.stderr.isatty() if enabled is None else enabled
-        self.bar = tqdm(total=total, initial=initial, unit="step", disable=not enabled)
-
-    def update(self, steps: int, reward: float | None = None) -> None:
-        self.bar.update(steps)
-        if reward is not None:
-            self.bar.set_postfix(reward=f"{reward:.2f}", refresh=False)
-
-    def close(self) -> None:
-        self.bar.close()
 
 
 def _prepare(config: RunConfig, out: Path, *, resume: bool, load: bool) -> dict[str, Any] | None:
@@ -334,49 +303,145 @@ def train(
             of an incompatible configuration, or ``parallel_env`` in a daemonic process,
             before any work starts.
     """
-    out = checked_directory("out", out)
-    if config.parallel_env:
-        check_can_start()
-    _prepare(config, out, resume=resume, load=False)  # every check before the first write
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
     try:
-        with exclusive(out):
-            return _train_held(config, out, resume, progress)
+        return train_seeds([config], [out], resume=resume, progress=progress)[0]
+    except SeedFailures as failures:
+        raise next(iter(failures.failures.values())) from None
+
+
+def train_seeds(
+    configs: Sequence[RunConfig],
+    outs: Sequence[str | os.PathLike[str]],
+    *,
+    resume: bool = False,
+    progress: bool | None = None,
+) -> list[dict[str, Any]]:
+    """Train several seeds of one configuration together (:mod:`pmdc.experiments.lockstep`).
+
+    Args:
+        configs: the seeds' configurations: equal but for ``seed``, each seed once.
+        outs: their run directories, one each, written as :func:`train` writes one.
+        resume: continue runs already there (each from its own checkpoint).
+        progress: show one progress bar for them all (default: on a terminal).
+
+    Returns:
+        The seeds' summaries, in order.
+
+    Raises:
+        ValueError: for configurations of different cells, a repeated seed or directory, or
+            any of :func:`train`'s refusals, before any work starts.
+        SeedFailures: if some seeds failed; the others finished.
+    """
+    configs, paths = list(configs), [checked_directory("out", out) for out in outs]
+    _check_one_cell(configs, paths)
+    if configs[0].parallel_env:
+        check_can_start()
+    for config, path in zip(configs, paths, strict=True):
+        _prepare(config, path, resume=resume, load=False)  # every check before the first write
+    created = [not path.exists() for path in paths]
+    try:
+        with ExitStack() as held:
+            for path in paths:
+                path.mkdir(parents=True, exist_ok=True)
+                held.enter_context(exclusive(path))
+            return _train_held(configs, paths, resume, progress)
     except BaseException:
-        if created and [path.name for path in out.iterdir()] == [LOCK]:
-            shutil.rmtree(out)  # refused before its first file: leave nothing behind
+        for path, new in zip(paths, created, strict=True):
+            if new and path.is_dir() and [p.name for p in path.iterdir()] == [LOCK]:
+                shutil.rmtree(path)  # refused before its first file: leave nothing behind
         raise
 
 
+def _check_one_cell(configs: list[RunConfig], paths: list[Path]) -> None:
+    """Refuse seeds that are not of one configuration, or that repeat a seed or a directory."""
+    if not configs or len(configs) != len(paths):
+        raise ValueError(
+            f"configs and outs must be non-empty and of one length, got {len(configs)} "
+            f"and {len(paths)}"
+        )
+    cell = dataclasses.replace(configs[0], seed=0)
+    for config in configs[1:]:
+        if dataclasses.replace(config, seed=0) != cell:
+            differ = [
+                key
+                for key, value in _flat(config.as_dict()).items()
+                if key != "seed" and _flat(configs[0].as_dict())[key] != value
+            ]
+            raise ValueError(
+                "seeds trained together must share their configuration but for the seed; "
+                f"seed {config.seed} differs from seed {configs[0].seed} in {', '.join(differ)}"
+            )
+    named: list[tuple[str, list[object]]] = [
+        ("seed", [c.seed for c in configs]),
+        ("out", [str(p.resolve()) for p in paths]),
+    ]
+    for name, values in named:
+        repeated = [v for v in dict.fromkeys(values) if values.count(v) > 1]
+        if repeated:
+            raise ValueError(f"each {name} must appear once, got {repeated[0]} twice")
+
+
 def _train_held(
-    config: RunConfig, out: Path, resume: bool, progress: bool | None
-) -> dict[str, Any]:
-    """:func:`train`'s work, in a run directory this process holds."""
-    remove_temporaries(out)  # left by a write killed outright; nobody else writes now
-    checkpoint = _prepare(config, out, resume=resume, load=True)
-    _check_metrics(out / METRICS, checkpoint)
-    finished = _finished_summary(out, config, checkpoint)
-    if finished is not None:
-        return finished
-    torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
-    torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
+    configs: list[RunConfig], paths: list[Path], resume: bool, progress: bool | None
+) -> list[dict[str, Any]]:
+    """:func:`train_seeds`'s work, in run directories this process holds."""
+    summaries: dict[int, dict[str, Any]] = {}
+    pending = []
+    for index, (config, path) in enumerate(zip(configs, paths, strict=True)):
+        remove_temporaries(path)  # left by a write killed outright; nobody else writes now
+        checkpoint = _prepare(config, path, resume=resume, load=True)
+        _check_metrics(path / METRICS, checkpoint)
+        finished = _finished_summary(path, config, checkpoint)
+        if finished is None:
+            pending.append((index, config, path, checkpoint))
+        else:
+            summaries[index] = finished
+    failures: dict[int, BaseException] = {}
+    if pending:
+        torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
+        torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
+        envs: list[Any] = []
+        try:
+            for _, config, _, _ in pending:  # before the first write: a failure writes nothing
+                envs.append(_build_env(config))
+            runs = []
+            for (_, config, path, checkpoint), env in zip(pending, envs, strict=True):
+                (path / SUMMARY).unlink(missing_ok=True)  # a finished run extended is unfinished
+                atomic_write_json(path / CONFIG, config.as_dict())  # first: now a run's directory
+                (path / CHECKPOINT).parent.mkdir(exist_ok=True)
+                runs.append(SeedRun(config, path, checkpoint, env))
+            run_lockstep(runs, progress)
+        finally:
+            for env in envs:
+                env.close()
+        for (index, config, _, _), run in zip(pending, runs, strict=True):
+            if run.error is not None:
+                failures[config.seed] = run.error
+            else:
+                summaries[index] = run.summary  # type: ignore[assignment]
+    if failures:
+        raise SeedFailures(failures, {configs[i].seed: summary for i, summary in summaries.items()})
+    return [summaries[index] for index in range(len(configs))]
+
+
+def _build_env(config: RunConfig) -> Any:
+    """The seed's environment; PMDC's ensemble training deferred to the lockstep loop.
+
+    With ``parallel_env`` the environment steps in a process of its own, where its ensemble
+    trains itself.
+    """
+    pmdc_kwargs = config.pmdc.kwargs()
+    if config.method.startswith("pmdc") and not config.parallel_env:
+        pmdc_kwargs["defer_training"] = True
     build = EnvProcess if config.parallel_env else make_env
-    env = build(  # before the first write: a system or view that cannot be built writes nothing
+    return build(
         config.env_id,
         delay=config.delay,
         method=config.method,
         seed=config.seed,
-        pmdc_kwargs=config.pmdc.kwargs(),
+        pmdc_kwargs=pmdc_kwargs,
         **config.env.kwargs(),
     )
-    try:
-        (out / SUMMARY).unlink(missing_ok=True)  # a finished run extended is unfinished again
-        atomic_write_json(out / CONFIG, config.as_dict())  # first: the directory is now a run's
-        (out / CHECKPOINT).parent.mkdir(exist_ok=True)
-        return _train(config, out, checkpoint, env, progress)
-    finally:
-        env.close()
 
 
 def _finished_summary(
@@ -407,204 +472,3 @@ def _finished_summary(
             "it into a new --out"
         )
     return None
-
-
-def _train(
-    config: RunConfig,
-    out: Path,
-    checkpoint: dict[str, Any] | None,
-    env: Any,
-    progress: bool | None,
-) -> dict[str, Any]:
-    obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed)
-    steps, episode, wall_offset = 0, 0, 0.0
-    if checkpoint is not None:
-        agent.load_state_dict(checkpoint["agent"])
-        if checkpoint["dynamics"] is not None:
-            on_env(env, _load_dynamics_state, checkpoint["dynamics"])
-        steps, episode, wall_offset = checkpoint["steps"], checkpoint["episode"], checkpoint["wall"]
-    _truncate_metrics(out / METRICS, episode)
-
-    writer = _EventWriter(out / "tensorboard", purge_step=steps)
-    bar = _Progress(config.steps, steps, progress)
-    start = time.perf_counter() - wall_offset
-    next_checkpoint = (steps // config.checkpoint_every + 1) * config.checkpoint_every
-
-    def save() -> None:
-        state = {
-            "agent": agent.state_dict(),
-            "dynamics": on_env(env, _dynamics_state),
-            "steps": steps,
-            "episode": episode,
-            "wall": time.perf_counter() - start,
-        }
-        try:
-            with atomic_path(out / CHECKPOINT) as temporary:
-                torch.save(state, temporary)
-        except (OSError, RuntimeError) as error:  # torch reports a failed write as RuntimeError
-            raise OSError(
-                f"could not write the checkpoint {str(out / CHECKPOINT)!r} "
-                f"({_first_line(error)}); free disk space or make the folder writable, then "
-                "--resume: the run goes on from its previous checkpoint"
-            ) from None
-
-    try:
-        with (out / METRICS).open("a", newline="") as metrics_file:
-            metrics = csv.DictWriter(metrics_file, fieldnames=METRIC_COLUMNS)
-            if metrics_file.tell() == 0:
-                metrics.writeheader()
-            while steps < config.steps:
-                try:
-                    row, losses = run_episode(env, agent, config.sac, episode, config.seed, steps)
-                except EnsembleDivergence as error:
-                    raise EnsembleDivergence(
-                        f"{error} (episode {episode}, from step {steps})"
-                    ) from None
-                steps = row["env_steps"]
-                row["wall_time"] = round(time.perf_counter() - start, 3)
-                metrics.writerow(row)
-                metrics_file.flush()
-                for name in ("episode_reward", "mean_tracking_error", "model_evaluations"):
-                    writer.add_scalar(f"episode/{name}", row[name], steps)
-                for name, value in losses.items():
-                    writer.add_scalar(f"train/{name}", value, steps)
-                bar.update(row["env_steps"] - bar.bar.n, row["episode_reward"])
-                episode += 1
-                if steps >= next_checkpoint:
-                    save()
-                    next_checkpoint += config.checkpoint_every
-        save()
-    finally:
-        bar.close()
-        writer.close()
-
-    wall_time = time.perf_counter() - start
-    evaluation = evaluate(
-        env, lambda obs: agent.act(obs, deterministic=True), config.eval_episodes, config.seed
-    )
-    evaluation.save(out / EVALUATION)
-    summary = {"steps": steps, "episodes": episode, "wall_time": wall_time}
-    summary.update(evaluation.summary())
-    atomic_write_json(out / SUMMARY, summary)
-    return summary
-
-
-def _first_line(error: BaseException) -> str:
-    return (str(error).splitlines() or [type(error).__name__])[0]
-
-
-class _EventWriter:
-    """TensorBoard's ``SummaryWriter``, whose failures are one ``OSError`` naming its folder.
-
-    TensorBoard writes from a thread of its own, which on a failure (a full disk, say) prints
-    its own traceback and leaves the exception for the next call here; that thread stays quiet,
-    and the next call raises the one-line error.
-    """
-
-    def __init__(self, folder: Path, purge_step: int) -> None:
-        from torch.utils.tensorboard import SummaryWriter
-
-        self.folder = folder
-        self._writer = self._guarded(SummaryWriter, str(folder), purge_step=purge_step)
-        self._hook = threading.excepthook  # after: a writer that fails to start changes nothing
-        threading.excepthook = self._quiet
-
-    def _quiet(self, args: threading.ExceptHookArgs) -> None:
-        if type(args.thread).__name__ != "_AsyncWriterThread":
-            self._hook(args)
-
-    def _guarded(self, call: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-        try:
-            return call(*args, **kwargs)
-        except OSError as error:
-            raise OSError(
-                f"could not write TensorBoard events in {str(self.folder)!r} "
-                f"({_first_line(error)}); free disk space, then --resume"
-            ) from None
-
-    def add_scalar(self, tag: str, value: float, step: int) -> None:
-        self._guarded(self._writer.add_scalar, tag, value, step)
-
-    def close(self) -> None:
-        try:
-            self._guarded(self._writer.close)
-        finally:
-            threading.excepthook = self._hook
-
-
-def _dynamics_state(env: Any) -> dict[str, Any] | None:
-    """The PMDC ensemble's state, for checkpoints; ``None`` for the other methods."""
-    model = getattr(env, "model", None)
-    return model.state_dict() if isinstance(model, EnsembleDynamics) else None
-
-
-def _load_dynamics_state(env: Any, state: dict[str, Any]) -> None:
-    env.model.load_state_dict(state)
-
-
-def _truncate_metrics(path: Path, episodes: int) -> None:
-    """Keep the header and the first ``episodes`` rows: those the checkpoint covers."""
-    if not path.exists():
-        return
-    with path.open(encoding="utf-8", newline="") as file:  # newline="": the rows' CRLF kept
-        lines = file.read().splitlines(keepends=True)
-    atomic_write_text(path, "".join(lines[: episodes + 1]))
-
-
-def run_episode(
-    env: Any, agent: SAC, sac: SACConfig, episode: int, seed: int, steps: int
-) -> tuple[dict[str, Any], dict[str, float]]:
-    """Run episode ``episode`` of a run, learning as SB3's SAC does; its metrics row and losses.
-
-    Uniformly random actions until ``learning_starts`` steps, then the policy's, with
-    ``gradient_steps`` updates every ``train_freq`` steps. ``steps`` counts the run's steps
-    before this episode. With an :class:`~pmdc.experiments.parallel.EnvProcess`, each step's
-    updates run while the environment steps, before its transition is stored.
-    """
-    overlapped = isinstance(env, EnvProcess)
-    observation, info = env.reset(seed=episode_seed(seed, episode))
-    total_reward, errors, variances, losses = 0.0, [], [], {}
-    done = False
-    while not done:
-        if steps < sac.learning_starts:
-            action = agent.random_action()
-        else:
-            action = agent.act(observation)
-        learning = steps + 1 >= sac.learning_starts and (steps + 1) % sac.train_freq == 0
-        if overlapped:
-            env.step_async(action)
-            if learning and agent.buffer.size:
-                losses = _updates(agent, sac)
-            next_observation, reward, terminated, truncated, info = env.step_wait()
-        else:
-            next_observation, reward, terminated, truncated, info = env.step(action)
-        agent.buffer.add(observation, action, float(reward), next_observation, terminated)
-        if learning and not overlapped:
-            losses = _updates(agent, sac)
-        observation = next_observation
-        steps += 1
-        total_reward += float(reward)
-        if "environment_info" in info:
-            errors.append(info["environment_info"]["tracking_error"])
-        if "ensemble_variance" in info:
-            variances.append(info["ensemble_variance"])
-        done = terminated or truncated
-    row = {
-        "episode": episode,
-        "env_steps": steps,
-        "episode_reward": round(total_reward, 6),
-        "mean_tracking_error": round(float(np.mean(errors)), 6),
-        "model_evaluations": info.get("model_evaluations", 0),
-        # Fig. 2: the members' spread over the episode's predictions (PMDC methods only).
-        "ensemble_variance": f"{np.mean(variances):.6g}" if variances else "",
-    }
-    return row, losses
-
-
-def _updates(agent: SAC, sac: SACConfig) -> dict[str, float]:
-    """``gradient_steps`` updates; the last one's losses."""
-    losses: dict[str, float] = {}
-    for _ in range(sac.gradient_steps):
-        losses = agent.update()
-    return losses

@@ -4,8 +4,13 @@ Nothing here knows about delays: :mod:`pmdc.correction` builds on the ensemble, 
 :mod:`pmdc.experiments` trains the learner.
 """
 
-from pmdc.learning.dynamics import DynamicsConfig, EnsembleDivergence, EnsembleDynamics
-from pmdc.learning.sac import SAC, SAC_PRESETS, SACConfig
+from pmdc.learning.dynamics import (
+    DynamicsConfig,
+    EnsembleDivergence,
+    EnsembleDynamics,
+    train_ensembles,
+)
+from pmdc.learning.sac import SAC, SAC_PRESETS, SACConfig, act_batch, update_batch
 
 __all__ = [
     "SAC",
@@ -14,4 +19,7 @@ __all__ = [
     "EnsembleDivergence",
     "EnsembleDynamics",
     "SACConfig",
+    "act_batch",
+    "train_ensembles",
+    "update_batch",
 ]

@@ -4,7 +4,8 @@
 state and the applied action; the prediction is their mean (Algorithm 1, line 8) and their
 spread is the ensemble variance of the paper's Fig. 2. All members are evaluated and trained in
 one batched tensor operation (``torch.baddbmm`` over a leading member axis), never a Python loop
-over models. Each member draws its own minibatch, so the members also see different data.
+over models. Each member draws its own minibatch, so the members also see different data. The
+ensembles of several seeds train as one network too (:func:`train_ensembles`).
 
 Choices, measured by ``benchmarks/dynamics_choices.py``: the networks predict the state
 *difference* ``s' - s`` and see inputs normalised by the running mean and standard deviation of
@@ -14,7 +15,7 @@ the transitions in their buffer; their targets are normalised the same way, so t
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,7 +23,7 @@ import numpy as np
 import torch
 from torch.nn import functional
 
-from pmdc.learning.nets import BatchedMLP
+from pmdc.learning.nets import AdamState, BatchedMLP, adam_step, mlp_forward, stacked
 
 #: Floor on the normalisers' standard deviation, in the state's units (m, m/s).
 MIN_STD = 1e-4
@@ -78,9 +79,14 @@ class DynamicsConfig:
             )
 
 
-def huber_loss(prediction: torch.Tensor, target: torch.Tensor, delta: float) -> torch.Tensor:
-    """Eq. 7, averaged: ``0.5 x^2`` where ``|x| < delta``, else ``delta (|x| - delta / 2)``."""
-    return functional.huber_loss(prediction, target, delta=delta)
+def huber_loss(
+    prediction: torch.Tensor, target: torch.Tensor, delta: float, reduction: str = "mean"
+) -> torch.Tensor:
+    """Eq. 7: ``0.5 x^2`` where ``|x| < delta``, else ``delta (|x| - delta / 2)``.
+
+    Averaged, or elementwise with ``reduction="none"``.
+    """
+    return functional.huber_loss(prediction, target, delta=delta, reduction=reduction)
 
 
 class _RunningMoments:
@@ -149,7 +155,7 @@ class EnsembleDynamics:
         self._generator = torch.Generator().manual_seed(seed)
         sizes = [input_dim, *self.config.hidden, state_dim]
         self.network = BatchedMLP(self.config.members, sizes, self._generator)
-        self.optimizer = torch.optim.Adam(self.network.parameters(), lr=self.config.learning_rate)
+        self.adam = AdamState(list(self.network.parameters()))
         capacity = self.config.buffer_size
         self._inputs = torch.zeros((capacity, input_dim))
         self._targets = torch.zeros((capacity, state_dim))
@@ -206,30 +212,31 @@ class EnsembleDynamics:
         )
         return self._normalisers_cache
 
+    def ready(self) -> bool:
+        """Whether the buffer holds ``learning_starts`` transitions: training can begin."""
+        return self._size >= max(self.config.learning_starts, 1)
+
     def train_step(self) -> float | None:
         """One gradient step on every member (each on its own minibatch); its Huber loss.
 
         Returns ``None`` until the buffer holds ``learning_starts`` transitions.
         """
-        if self._size < max(self.config.learning_starts, 1):
+        if not self.ready():
             return None
+        return train_ensembles([self])[0]
+
+    def _minibatch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Normalised inputs and targets, ``(members, batch, .)``: each member's own draws."""
         members, batch = self.config.members, self.config.batch_size
         index = torch.randint(self._size, (members, batch), generator=self._generator)
-        inputs, targets = self._inputs[index], self._targets[index]
         in_mean, in_std, out_mean, out_std = self._normalisers()
-        prediction = self.network((inputs - in_mean) / in_std)
-        loss = huber_loss(prediction, (targets - out_mean) / out_std, self.config.huber_delta)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()  # type: ignore[no-untyped-call]
-        self.optimizer.step()
-        self.gradient_steps += 1
-        return float(loss.item())
+        return (self._inputs[index] - in_mean) / in_std, (self._targets[index] - out_mean) / out_std
 
     def state_dict(self) -> dict[str, Any]:
         """Networks, optimiser, buffer, normalisers and generator, for checkpoints."""
         return {
             "network": self.network.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
+            "adam": self.adam.state_dict(),
             "inputs": self._inputs[: self._size].clone(),
             "targets": self._targets[: self._size].clone(),
             "next": self._next,
@@ -242,9 +249,18 @@ class EnsembleDynamics:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`state_dict` saved (the parameters are updated in place)."""
+        """Restore what :meth:`state_dict` saved (the parameters are updated in place).
+
+        Raises:
+            ValueError: for the state of an older pmdc's ensemble (a ``torch.optim`` optimiser).
+        """
+        if "adam" not in state:
+            raise ValueError(
+                "the checkpoint holds a dynamics ensemble of an older pmdc (before seeds trained "
+                "in batches); it cannot be continued: retrain the run"
+            )
         self.network.load_state_dict(state["network"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        self.adam.load_state_dict(state["adam"])
         self._size = len(state["inputs"])
         self._inputs[: self._size] = state["inputs"]
         self._targets[: self._size] = state["targets"]
@@ -309,3 +325,24 @@ class EnsembleDynamics:
         mean = predictions.mean(axis=0)
         self.last_variance = float(np.square(predictions - mean).mean())
         return mean
+
+
+def train_ensembles(models: Sequence[EnsembleDynamics]) -> list[float]:
+    """One gradient step of every ensemble (all ready, of one configuration): their losses.
+
+    The members of all ensembles run as one batched network; the loss is the sum of each
+    ensemble's own mean Huber loss (eq. 7), so each receives exactly its own gradient.
+    """
+    config = models[0].config
+    if any(model.config != config or not model.ready() for model in models):
+        raise ValueError("ensembles trained together must share one configuration and be ready")
+    minibatches = [model._minibatch() for model in models]
+    inputs, targets = (torch.cat(part) for part in zip(*minibatches, strict=True))
+    prediction = mlp_forward(*stacked([model.network for model in models]), inputs)
+    elementwise = huber_loss(prediction, targets, config.huber_delta, reduction="none")
+    losses = elementwise.view(len(models), -1).mean(dim=1)
+    losses.sum().backward()  # type: ignore[no-untyped-call]
+    adam_step([model.adam for model in models], config.learning_rate)
+    for model in models:
+        model.gradient_steps += 1
+    return losses.tolist()

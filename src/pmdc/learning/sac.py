@@ -4,27 +4,30 @@ The same algorithm as Stable-Baselines3's ``SAC`` with its defaults (twin critic
 networks updated by Polyak averaging, automatic entropy tuning towards ``-dim(A)``, a
 tanh-squashed Gaussian policy), built for speed where SB3 pays per-operation overhead:
 
-* the twin critics are one :class:`~pmdc.learning.nets.BatchedMLP` of two members, evaluated
-  together;
+* every network is a :class:`~pmdc.learning.nets.BatchedMLP`: the twin critics are one of two
+  members, evaluated together;
+* several seeds train as one: :func:`update_batch` concatenates their networks into one batched
+  network per role, so a grid cell's five seeds pay the per-operation overhead of autograd and
+  the optimisers once, and each seed's arithmetic is what it is alone;
 * the replay buffer is preallocated tensors, sampled with one indexing operation;
-* the target update is one fused ``torch._foreach_lerp_``; the networks' Adam runs fused;
-* the actor's and the entropy coefficient's losses share one policy sample, and the critics'
-  parameters are frozen while the actor's loss is back-propagated through them;
+* the target update is one fused ``torch._foreach_lerp_``; Adam runs fused, over every seed;
+* the actor's and the entropy coefficient's losses share one policy sample, and the critics
+  enter the actor's loss as constants;
 * optionally (``bf16=True``) the matrix products run in bfloat16 under ``torch.autocast``,
   which uses the CPU's AMX units: about 5x the fp32 matmul rate on this machine's cores.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 import torch
-from torch import nn
 from torch.nn import functional
 
-from pmdc.learning.nets import BatchedMLP
+from pmdc.learning.nets import AdamState, BatchedMLP, adam_step, mlp_forward, stacked
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # as SB3
 
@@ -152,40 +155,32 @@ class ReplayBuffer:
         self.size, self.position = size, int(state["position"])
 
 
-class Actor(nn.Module):
-    """A tanh-squashed Gaussian policy: an MLP trunk, then mean and log-std heads."""
+def _squashed(
+    outputs: torch.Tensor, noise: torch.Tensor | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Actions in ``[-1, 1]`` and their log-probabilities from the actor's ``(mean, log-std)``.
 
-    def __init__(self, obs_dim: int, action_dim: int, hidden: tuple[int, ...]) -> None:
-        super().__init__()
-        layers: list[nn.Module] = []
-        width = obs_dim
-        for size in hidden:
-            layers += [nn.Linear(width, size), nn.ReLU()]
-            width = size
-        self.trunk = nn.Sequential(*layers)
-        self.mean = nn.Linear(width, action_dim)
-        self.log_std = nn.Linear(width, action_dim)
-
-    def forward(
-        self, observations: torch.Tensor, noise: torch.Tensor | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Actions in ``[-1, 1]`` and their log-probabilities; ``noise=None`` gives the mean."""
-        features = self.trunk(observations)
-        mean = self.mean(features).float()
-        if noise is None:
-            return torch.tanh(mean), torch.zeros(len(mean), 1)
-        log_std = self.log_std(features).float().clamp(LOG_STD_MIN, LOG_STD_MAX)
-        std = log_std.exp()
-        pre_tanh = mean + std * noise  # the reparameterisation trick
-        action = torch.tanh(pre_tanh)
-        # log N(pre_tanh; mean, std) minus the log-determinant of tanh (SAC paper, appendix C).
-        log_prob = (-0.5 * noise.pow(2) - log_std - 0.5 * np.log(2.0 * np.pi)).sum(1, keepdim=True)
-        log_prob = log_prob - torch.log1p(-action.pow(2) + 1e-6).sum(1, keepdim=True)
-        return action, log_prob
+    ``outputs`` is ``(..., 2 * action_dim)``; ``noise=None`` gives the mean action.
+    """
+    mean, log_std = outputs.float().chunk(2, dim=-1)
+    if noise is None:
+        return torch.tanh(mean), torch.zeros((*mean.shape[:-1], 1))
+    log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+    pre_tanh = mean + log_std.exp() * noise  # the reparameterisation trick
+    action = torch.tanh(pre_tanh)
+    # log N(pre_tanh; mean, std) minus the log-determinant of tanh (SAC paper, appendix C).
+    log_prob = (-0.5 * noise.pow(2) - log_std - 0.5 * np.log(2.0 * np.pi)).sum(-1, keepdim=True)
+    log_prob = log_prob - torch.log1p(-action.pow(2) + 1e-6).sum(-1, keepdim=True)
+    return action, log_prob
 
 
 class SAC:
-    """The SAC learner: networks, optimisers, replay and one ``update()`` per gradient step.
+    """One seed's SAC learner: networks, optimiser state, replay and random stream.
+
+    The actor is a tanh-squashed Gaussian policy (an MLP whose last layer gives the mean and
+    log-std), the twin critics one :class:`~pmdc.learning.nets.BatchedMLP` of two members.
+    :func:`act_batch` and :func:`update_batch` run many learners (one per seed) as one batched
+    network; :meth:`act` and :meth:`update` are those for this learner alone, the same arithmetic.
 
     Args:
         obs_dim: size of the observation.
@@ -205,9 +200,8 @@ class SAC:
     def __init__(self, obs_dim: int, action_dim: int, config: SACConfig, seed: int = 0) -> None:
         self.config = config
         self.obs_dim, self.action_dim = obs_dim, action_dim
-        torch.manual_seed(seed)  # nn.Linear initialisation draws from the global generator
         self.generator = torch.Generator().manual_seed(seed)
-        self.actor = Actor(obs_dim, action_dim, config.hidden)
+        self.actor = BatchedMLP(1, [obs_dim, *config.hidden, 2 * action_dim], self.generator)
         sizes = [obs_dim + action_dim, *config.hidden, 1]
         self.critics = BatchedMLP(2, sizes, self.generator)
         self.target_critics = BatchedMLP(2, sizes, self.generator)
@@ -217,32 +211,20 @@ class SAC:
             [float(np.log(config.initial_entropy_coefficient))], requires_grad=True
         )
         self.target_entropy = -float(action_dim)
-        lr = config.learning_rate
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=lr, fused=True)
-        self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=lr, fused=True)
-        self.entropy_optimizer = torch.optim.Adam([self.log_entropy_coefficient], lr=lr)
+        self.actor_adam = AdamState(list(self.actor.parameters()))
+        self.critic_adam = AdamState(list(self.critics.parameters()))
+        self.entropy_adam = AdamState([self.log_entropy_coefficient])
         self.buffer = ReplayBuffer(config.buffer_size, obs_dim, action_dim)
         self.updates = 0
 
-    def _autocast(self) -> torch.autocast:
-        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.config.bf16)
-
-    def _q(
-        self, critics: BatchedMLP, observations: torch.Tensor, actions: torch.Tensor
-    ) -> torch.Tensor:
-        inputs = torch.cat([observations, actions], dim=1)
-        return critics(inputs.expand(2, -1, -1)).float()  # (2, batch, 1)
-
-    def _noise(self, rows: int) -> torch.Tensor:
-        return torch.randn((rows, self.action_dim), generator=self.generator)
-
-    @torch.no_grad()
     def act(self, observation: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """The policy's action for one observation."""
-        obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))[None]
-        with self._autocast():
-            action, _ = self.actor(obs, None if deterministic else self._noise(1))
-        return action[0].float().numpy()
+        return act_batch([self], np.asarray(observation)[None], deterministic)[0]
+
+    @torch.no_grad()
+    def q_values(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The twin critics' values, ``(batch, .) -> (2, batch, 1)``."""
+        return _q(stacked([self.critics]), observations[None], actions[None])[0]
 
     def random_action(self) -> np.ndarray:
         """A uniform action in ``[-1, 1]``, for the steps before ``learning_starts``."""
@@ -250,51 +232,7 @@ class SAC:
 
     def update(self) -> dict[str, float]:
         """One gradient step on the critics, the actor and the entropy coefficient."""
-        config = self.config
-        batch = self.buffer.sample(config.batch_size, self.generator)
-        alpha = self.log_entropy_coefficient.detach().exp()
-        with self._autocast():
-            with torch.no_grad():
-                next_actions, next_log_prob = self.actor(
-                    batch.next_observations, self._noise(config.batch_size)
-                )
-                next_q = self._q(self.target_critics, batch.next_observations, next_actions)
-                soft_value = next_q.min(dim=0).values - alpha * next_log_prob
-                target = batch.rewards + config.gamma * (1.0 - batch.terminations) * soft_value
-            q = self._q(self.critics, batch.observations, batch.actions)
-            critic_loss = 0.5 * functional.mse_loss(q, target.expand(2, -1, -1), reduction="none")
-            critic_loss = critic_loss.mean(dim=(1, 2)).sum()  # SB3: half the sum over critics
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()  # type: ignore[no-untyped-call]
-        self.critic_optimizer.step()
-
-        self.critics.requires_grad_(False)  # the actor's loss must not train the critics
-        with self._autocast():
-            actions, log_prob = self.actor(batch.observations, self._noise(config.batch_size))
-            q_policy = self._q(self.critics, batch.observations, actions).min(dim=0).values
-            actor_loss = (alpha * log_prob - q_policy).mean()
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor_optimizer.step()
-        self.critics.requires_grad_(True)
-
-        entropy_loss = -(
-            self.log_entropy_coefficient * (log_prob.detach() + self.target_entropy)
-        ).mean()
-        self.entropy_optimizer.zero_grad(set_to_none=True)
-        entropy_loss.backward()
-        self.entropy_optimizer.step()
-
-        with torch.no_grad():
-            torch._foreach_lerp_(
-                list(self.target_critics.parameters()), list(self.critics.parameters()), config.tau
-            )
-        self.updates += 1
-        return {
-            "critic_loss": float(critic_loss.detach()),
-            "actor_loss": float(actor_loss.detach()),
-            "entropy_coefficient": float(alpha),
-        }
+        return update_batch([self])[0]
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue training exactly: networks, optimisers, replay, RNG."""
@@ -303,24 +241,150 @@ class SAC:
             "critics": self.critics.state_dict(),
             "target_critics": self.target_critics.state_dict(),
             "log_entropy_coefficient": self.log_entropy_coefficient.detach().clone(),
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
-            "entropy_optimizer": self.entropy_optimizer.state_dict(),
+            "actor_adam": self.actor_adam.state_dict(),
+            "critic_adam": self.critic_adam.state_dict(),
+            "entropy_adam": self.entropy_adam.state_dict(),
             "buffer": self.buffer.state_dict(),
             "generator": self.generator.get_state(),
             "updates": self.updates,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`state_dict` saved."""
+        """Restore what :meth:`state_dict` saved.
+
+        Raises:
+            ValueError: for the state of an older pmdc's learner (separate actor layers and
+                ``torch.optim`` optimisers), which this one cannot continue.
+        """
+        if "actor_adam" not in state:
+            raise ValueError(
+                "the checkpoint holds a SAC learner of an older pmdc (before seeds trained in "
+                "batches); it cannot be continued: retrain the run"
+            )
         self.actor.load_state_dict(state["actor"])
         self.critics.load_state_dict(state["critics"])
         self.target_critics.load_state_dict(state["target_critics"])
         with torch.no_grad():
             self.log_entropy_coefficient.copy_(state["log_entropy_coefficient"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.entropy_optimizer.load_state_dict(state["entropy_optimizer"])
+        self.actor_adam.load_state_dict(state["actor_adam"])
+        self.critic_adam.load_state_dict(state["critic_adam"])
+        self.entropy_adam.load_state_dict(state["entropy_adam"])
         self.buffer.load_state_dict(state["buffer"])
         self.generator.set_state(state["generator"])
         self.updates = int(state["updates"])
+
+
+def _autocast(config: SACConfig) -> torch.autocast:
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16)
+
+
+def _shared_config(agents: Sequence[SAC]) -> SACConfig:
+    """The learners' one configuration; batching learners of different shapes is refused."""
+    first = agents[0]
+    for agent in agents[1:]:
+        if (agent.config, agent.obs_dim, agent.action_dim) != (
+            first.config,
+            first.obs_dim,
+            first.action_dim,
+        ):
+            raise ValueError(
+                "learners batched together must share their configuration and dimensions"
+            )
+    return first.config
+
+
+def _noise(agents: Sequence[SAC], rows: int) -> torch.Tensor:
+    """``(seeds, rows, action_dim)`` standard normal draws, each seed's from its own stream."""
+    return torch.stack(
+        [torch.randn((rows, agent.action_dim), generator=agent.generator) for agent in agents]
+    )
+
+
+@torch.no_grad()
+def act_batch(
+    agents: Sequence[SAC], observations: np.ndarray, deterministic: bool = False
+) -> np.ndarray:
+    """Each learner's action for its own observation, ``(seeds, obs_dim) -> (seeds, action)``."""
+    config = _shared_config(agents)
+    obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))[:, None, :]
+    weights, biases = stacked([agent.actor for agent in agents])
+    with _autocast(config):
+        outputs = mlp_forward(weights, biases, obs)
+    action, _ = _squashed(outputs, None if deterministic else _noise(agents, 1))
+    return action[:, 0].float().numpy()
+
+
+def _q(
+    critics: tuple[list[torch.Tensor], list[torch.Tensor]],
+    observations: torch.Tensor,
+    actions: torch.Tensor,
+) -> torch.Tensor:
+    """Twin critics of each seed: ``(seeds, batch, .) -> (seeds, 2, batch, 1)``."""
+    inputs = torch.cat([observations, actions], dim=-1)
+    seeds, batch, width = inputs.shape
+    twice = inputs[:, None].expand(seeds, 2, batch, width).reshape(2 * seeds, batch, width)
+    return mlp_forward(*critics, twice).float().view(seeds, 2, batch, 1)
+
+
+def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
+    """One gradient step of every learner on its own minibatch, as one batched computation.
+
+    Each loss is the sum over seeds of that seed's loss, so each seed's parameters receive
+    exactly its own gradient; the optimiser steps each seed's parameters with its own state.
+    """
+    config = _shared_config(agents)
+    batches = [agent.buffer.sample(config.batch_size, agent.generator) for agent in agents]
+    obs, actions, rewards, next_obs, terminations = (
+        torch.stack(part) for part in zip(*batches, strict=True)
+    )
+    log_alpha = torch.stack([agent.log_entropy_coefficient for agent in agents])[:, :, None]
+    alpha = log_alpha.detach().exp()  # (seeds, 1, 1)
+    actors = stacked([agent.actor for agent in agents])
+    critic_nets = [agent.critics for agent in agents]
+    with _autocast(config):
+        with torch.no_grad():
+            next_actions, next_log_prob = _squashed(
+                mlp_forward(*actors, next_obs), _noise(agents, config.batch_size)
+            )
+            targets = stacked([agent.target_critics for agent in agents])
+            next_q = _q(targets, next_obs, next_actions)
+            soft_value = next_q.min(dim=1).values - alpha * next_log_prob
+            target = rewards + config.gamma * (1.0 - terminations) * soft_value
+        q = _q(stacked(critic_nets), obs, actions)
+        critic_loss = 0.5 * functional.mse_loss(q, target[:, None].expand_as(q), reduction="none")
+        critic_loss = critic_loss.mean(dim=(2, 3)).sum(dim=1)  # SB3: half the sum over critics
+    critic_loss.sum().backward()  # type: ignore[no-untyped-call]
+    adam_step([agent.critic_adam for agent in agents], config.learning_rate)
+
+    with _autocast(config):
+        policy_actions, log_prob = _squashed(
+            mlp_forward(*actors, obs), _noise(agents, config.batch_size)
+        )
+        # The updated critics, as constants: the actor's loss must not train them.
+        q_policy = _q(stacked(critic_nets, detach=True), obs, policy_actions).min(dim=1).values
+        actor_loss = (alpha * log_prob - q_policy).mean(dim=(1, 2))
+    actor_loss.sum().backward()  # type: ignore[no-untyped-call]
+    adam_step([agent.actor_adam for agent in agents], config.learning_rate)
+
+    entropy_loss = -(log_alpha * (log_prob.detach() + agents[0].target_entropy)).mean(dim=(1, 2))
+    entropy_loss.sum().backward()  # type: ignore[no-untyped-call]
+    adam_step([agent.entropy_adam for agent in agents], config.learning_rate)
+
+    with torch.no_grad():
+        torch._foreach_lerp_(
+            [p for agent in agents for p in agent.target_critics.parameters()],
+            [p for agent in agents for p in agent.critics.parameters()],
+            config.tau,
+        )
+    for agent in agents:
+        agent.updates += 1
+    critic_values, actor_values = critic_loss.tolist(), actor_loss.tolist()
+    alpha_values = alpha.flatten().tolist()
+    return [
+        {
+            "critic_loss": critic_values[k],
+            "actor_loss": actor_values[k],
+            "entropy_coefficient": alpha_values[k],
+        }
+        for k in range(len(agents))
+    ]

@@ -14,6 +14,7 @@ import numpy as np
 
 from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.grids import Grid, is_pd_row
+from pmdc.experiments.lockstep import METRIC_COLUMNS
 from pmdc.experiments.rundir import (
     CONFIG,
     EVALUATION,
@@ -22,7 +23,6 @@ from pmdc.experiments.rundir import (
     read_json,
 )
 from pmdc.experiments.sweep import ERROR_FILE, load_sweep
-from pmdc.experiments.train import METRIC_COLUMNS
 
 
 @dataclass

@@ -14,6 +14,7 @@ from pmdc.experiments.report.figures import figure_training, figure_trajectories
 from pmdc.experiments.report.published import PAPER_TABLE_I
 from pmdc.experiments.report.tables import (
     FAILED_EPISODE,
+    core_seconds,
     is_paper_grid,
     median_wall_time,
     table_comparisons,
@@ -179,8 +180,8 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
             [
                 f"**{len(finished)} of {len(runs)} runs finished** ({_complete_seeds(runs)}). "
                 "Their training wall time adds up to "
-                f"{sum(run.summary['wall_time'] for run in finished) / 3600:.2f} h of one core "
-                "each (runs share the machine's cores, one run per core).",
+                f"{sum(core_seconds(run.summary) for run in finished) / 3600:.2f} h of one core "
+                "(a process per core; seeds trained together in one process share its time).",
                 *(["", _cost_against_paper(grid, cells)] if is_paper_grid(grid) else []),
             ],
         ),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -107,14 +108,21 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list
     return lines
 
 
+def core_seconds(summary: dict[str, Any]) -> float:
+    """A run's share of its process's training wall time: seeds trained together split it."""
+    return float(summary["wall_time"]) / int(summary.get("seeds_together", 1))
+
+
 def median_wall_time(runs: Sequence[Run]) -> float:
-    """Median training wall time of ``runs``, scaled to 80k steps.
+    """Median training wall time of ``runs`` (each its share, :func:`core_seconds`), at 80k steps.
 
     The median, not the mean: a seed that shared the machine's cores with other work runs slower,
     and one such seed must not move the cell.
     """
     return float(
-        np.median([run.summary["wall_time"] * TABLE_I_STEPS / run.summary["steps"] for run in runs])
+        np.median(
+            [core_seconds(run.summary) * TABLE_I_STEPS / run.summary["steps"] for run in runs]
+        )
     )
 
 

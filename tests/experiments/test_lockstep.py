@@ -1,0 +1,84 @@
+"""Seeds trained together learn exactly what they learn alone (the same arithmetic)."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from pmdc.experiments.lockstep import SeedFailures
+from pmdc.experiments.train import RunConfig, train, train_seeds
+from pmdc.learning.dynamics import EnsembleDivergence, EnsembleDynamics
+from tests.experiments.test_train import quick as quick_run
+from tests.experiments.test_train import rows
+
+
+def quick(**overrides: object) -> RunConfig:
+    # 1,200 steps: past SAC's learning_starts (500) and the ensemble's (1,000 transitions).
+    return quick_run(**{"steps": 1200, "checkpoint_every": 600, **overrides})
+
+
+def evaluation(path: Path) -> dict[str, object]:
+    summary = json.loads((path / "summary.json").read_text())
+    process = ("wall_time", "seeds_together", "peak_memory_mib")  # the process's, not the run's
+    return {key: value for key, value in summary.items() if key not in process}
+
+
+@pytest.mark.parametrize("method", ["sac", "pmdc"])  # the other methods differ in their views
+def test_seeds_trained_together_match_each_seed_trained_alone(tmp_path: Path, method: str) -> None:
+    seeds = [0, 1]
+    together = [tmp_path / "together" / f"seed-{seed}" for seed in seeds]
+    train_seeds([quick(method=method, seed=seed) for seed in seeds], together, progress=False)
+    for seed, batched in zip(seeds, together, strict=True):
+        alone = tmp_path / "alone" / f"seed-{seed}"
+        train(quick(method=method, seed=seed), alone, progress=False)
+        assert rows(batched) == rows(alone)
+        assert evaluation(batched) == evaluation(alone)
+    assert rows(together[0]) != rows(together[1])  # the seeds are different runs
+
+
+def test_seeds_at_different_steps_resume_together_exactly(tmp_path: Path) -> None:
+    # Seed 0 checkpointed at 600 steps, seed 1 new: in one batch they learn at different steps.
+    straight = tmp_path / "straight"
+    train(quick(method="pmdc"), straight, progress=False)
+    ahead = tmp_path / "ahead"
+    train(quick(method="pmdc", steps=600), ahead, progress=False)
+    fresh = tmp_path / "fresh"
+    train_seeds(
+        [quick(method="pmdc"), quick(method="pmdc", seed=1)],
+        [ahead, fresh],
+        resume=True,
+        progress=False,
+    )
+    assert rows(ahead) == rows(straight)
+    alone = tmp_path / "alone"
+    train(quick(method="pmdc", seed=1), alone, progress=False)
+    assert rows(fresh) == rows(alone)
+
+
+def test_a_failing_seed_stops_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    predict = EnsembleDynamics.predict_members
+
+    def diverging(self: EnsembleDynamics, *args: object) -> object:
+        if self.gradient_steps > 20 and self._generator.initial_seed() == 1:
+            raise EnsembleDivergence("the ensemble diverged")
+        return predict(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(EnsembleDynamics, "predict_members", diverging)
+    outs = [tmp_path / "seed-0", tmp_path / "seed-1"]
+    with pytest.raises(SeedFailures, match=r"seed 1: the ensemble diverged \(episode \d+"):
+        train_seeds([quick(method="pmdc", seed=s) for s in (0, 1)], outs, progress=False)
+    assert (outs[0] / "summary.json").is_file()
+    assert not (outs[1] / "summary.json").exists()
+
+
+def test_seeds_of_different_cells_are_refused_before_any_work(tmp_path: Path) -> None:
+    sac, asac = quick(method="sac"), quick(method="asac", seed=1)
+    with pytest.raises(ValueError, match="seed 1 differs from seed 0 in method"):
+        train_seeds([sac, asac], [tmp_path / "a", tmp_path / "b"], progress=False)
+    with pytest.raises(ValueError, match="each seed must appear once, got 0 twice"):
+        train_seeds([sac, sac], [tmp_path / "a", tmp_path / "b"], progress=False)
+    other = dataclasses.replace(sac, seed=1)
+    with pytest.raises(ValueError, match="each out must appear once"):
+        train_seeds([sac, other], [tmp_path / "a", tmp_path / "a"], progress=False)
+    assert not any(tmp_path.iterdir())
