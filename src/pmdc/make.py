@@ -13,13 +13,57 @@ from pmdc.delays import (
     augmented_view_without_ages,
     parse_delay,
 )
+from pmdc.delays.hindsight import HindsightTransitions
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
-from pmdc.envs.teleop import LocalSite
+from pmdc.envs.teleop import CONTROLLERS, LocalSite
 
 #: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight
 #: and the delays (``asac-no-age``: the actions only), ``pmdc`` and ``pmdc-absp`` see the predicted
-#: state and the actions of the stochastic range.
-METHODS = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp")
+#: state and the actions of the stochastic range; ``bpql`` acts on A-SAC's view with a critic on
+#: the true state, learnt in hindsight, and ``conservative-bpql`` does so behind a channel that
+#: holds both directions at their largest delay (:mod:`pmdc.delays.hindsight`).
+METHODS = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp", "bpql", "conservative-bpql")
+#: The methods whose predictor or critic needs the action delay constant.
+CONSTANT_DELAY_METHODS = ("pmdc", "pmdc-absp", "bpql")
+
+
+def check_method_delay(
+    method: str, spec: DelaySpec, control_period_ms: float, controller: str = "hold"
+) -> None:
+    """Refuse a method under an action delay it cannot align its steps with.
+
+    PMDC predicts a fixed ``alpha`` steps ahead and BPQL's critic pairs each action with the
+    state ``alpha`` steps on, so their action delay must be constant and lossless; in the teleop
+    layout a playout buffer (a ``buffer`` controller) makes a random forward delay constant at
+    its largest value. The conservative agent holds it so itself, but cannot replace a lost
+    action.
+
+    Raises:
+        ValueError: naming the method, the delay and what would do.
+    """
+    if method not in (*CONSTANT_DELAY_METHODS, "conservative-bpql"):
+        return
+    if method == "conservative-bpql":
+        if spec.action_loss > 0:
+            raise ValueError(
+                f"method {method!r} needs a lossless action delay (a lost command cannot be held "
+                f"to the largest delay), got delay {spec.text!r}"
+            )
+        return
+    action, _ = spec.distributions(control_period_ms)
+    buffered = (
+        spec.layout == "teleop" and controller in CONTROLLERS and CONTROLLERS[controller].buffers
+    )
+    if spec.action_loss > 0 or (action.min_steps != action.max_steps and not buffered):
+        advice = (
+            "; a playout buffer makes the forward link's delay constant: controller='buffer'"
+            if spec.layout == "teleop" and spec.action_loss == 0
+            else ""
+        )
+        raise ValueError(
+            f"method {method!r} needs a constant, lossless action delay (it looks a fixed alpha "
+            f"steps ahead), got delay {spec.text!r}{advice}"
+        )
 
 
 def make_env(
@@ -39,8 +83,10 @@ def make_env(
             ``paper-250-290``, or settings such as ``"action=320ms observation=40ms-200ms
             observation_loss=0.05"``) or a :class:`~pmdc.delays.DelaySpec`.
         method: ``"sac"`` (the unseen view), ``"asac"`` (the augmented view with the delays),
-            ``"asac-no-age"`` (the augmented view without them), ``"pmdc"`` (SBSP prediction) or
-            ``"pmdc-absp"`` (ABSP prediction).
+            ``"asac-no-age"`` (the augmented view without them), ``"pmdc"`` (SBSP prediction),
+            ``"pmdc-absp"`` (ABSP prediction), ``"bpql"`` (the augmented view, with the true
+            transitions in ``info["hindsight"]``) or ``"conservative-bpql"`` (the same behind a
+            channel holding both directions at their largest delay).
         seed: seeds the first ``reset()`` (environment and channel), the action space and the
             dynamics ensemble of the PMDC methods.
         pmdc_kwargs: passed to :class:`~pmdc.correction.wrappers.PredictiveDelayCorrection`
@@ -51,8 +97,8 @@ def make_env(
 
     Raises:
         ValueError: for an unknown environment, delay preset or method, before anything is built;
-            for the PMDC methods under the teleop layout, whose predictor does not model the
-            setpoint yet.
+            for the PMDC methods under a random action delay, which in the teleop layout a
+            playout buffer (``controller="buffer"``) makes constant.
 
     Example:
         >>> import pmdc
@@ -64,11 +110,8 @@ def make_env(
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
     spec = parse_delay(delay)
-    if spec.layout == "teleop" and method.startswith("pmdc"):
-        raise ValueError(
-            f"method {method!r} under the teleop layout ({spec.text}): its predictor does not "
-            "model the command packets yet; use sac, asac or asac-no-age"
-        )
+    period = env_kwargs.get("control_period_ms", DEFAULT_CONTROL_PERIOD_MS)
+    check_method_delay(method, spec, period, env_kwargs.get("controller", "hold"))
     try:
         gym.spec(env_id)
     except gym.error.Error as error:
@@ -83,12 +126,14 @@ def make_env(
     system = gym.make(env_id, **env_kwargs)
     period = getattr(system.unwrapped, "control_period_ms", DEFAULT_CONTROL_PERIOD_MS)
     controller = getattr(system.unwrapped, "controller", None)
+    conservative = method == "conservative-bpql"
     try:
         arguments = spec.channel_arguments(period)
         channel: gym.Env[Any, Any] = RandomDelay(
             system,
             **arguments,
-            playout=bool(controller and controller.buffers),
+            playout=bool(controller and controller.buffers) or conservative,
+            observation_playout=conservative,
             seed=seed,
         )
     except (ValueError, OSError):
@@ -103,11 +148,13 @@ def make_env(
         env = augmented_view(channel)
     elif method == "asac-no-age":
         env = augmented_view_without_ages(channel)
+    elif method in ("bpql", "conservative-bpql"):
+        env = HindsightTransitions(augmented_view(channel))
     else:
         # Imported here so that `import pmdc` (and the point-mass twin) does not load PyTorch.
         from pmdc.correction.wrappers import PredictiveDelayCorrection
 
-        assert isinstance(channel, RandomDelay)
+        assert isinstance(channel, (RandomDelay, LocalSite))
         predictor = "sbsp" if method == "pmdc" else "absp"
         kwargs = {"seed": seed or 0, **(pmdc_kwargs or {})}
         env = PredictiveDelayCorrection(channel, predictor, **kwargs)

@@ -240,7 +240,7 @@ def test_a_link_delay_the_buffer_cannot_hold_is_refused() -> None:
 
 
 def test_make_env_refuses_what_the_teleop_layout_does_not_take() -> None:
-    with pytest.raises(ValueError, match="method 'pmdc' under the teleop layout"):
+    with pytest.raises(ValueError, match="a playout buffer makes the forward link's delay"):
         pmdc.make_env(POINT_MASS, delay="teleop-90-130", method="pmdc")
     with pytest.raises(ValueError, match="layout 'paper' differs from the delay's"):
         pmdc.make_env(POINT_MASS, delay="teleop-90-130", layout="paper")

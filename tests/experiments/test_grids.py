@@ -22,6 +22,20 @@ def test_the_shipped_grids_are_the_papers() -> None:
     assert load_grid("paper") is paper
 
 
+def test_the_teleop_grid_puts_the_constant_delay_methods_behind_the_playout_buffer() -> None:
+    teleop = GRIDS["teleop"]
+    assert teleop.delays == ("teleop-90-130", "teleop-170-210", "teleop-250-290", "teleop-wifi")
+    jobs = {job.name: job.config for job in teleop.jobs(1)}
+    assert len(jobs) == 4 * (4 + 6)  # the classical rows and the learners, per delay
+    for name, config in jobs.items():
+        method = name.split("/")[0]
+        assert config.env.command == "gains+setpoint" and config.env.operator == "human"
+        if method in ("pmdc", "pmdc-absp", "bpql"):
+            assert config.env.controller == "buffer"
+        elif not method.startswith("pd"):
+            assert config.env.controller == "hold"
+
+
 def test_a_users_grid_runs_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     grid = tmp_path / "lossy.toml"
     grid.write_text(

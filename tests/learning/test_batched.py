@@ -76,3 +76,30 @@ def test_ensembles_trained_together_learn_what_each_learns_alone() -> None:
     state = np.ones(3)
     for first, second in zip(alone, together, strict=True):
         np.testing.assert_array_equal(first(state, np.ones(1)), second(state, np.ones(1)))
+
+
+def asymmetric(seed: int) -> SAC:
+    learner = SAC(5, 2, CONFIG, seed=seed, critic_dim=3)
+    rng = np.random.default_rng(seed)
+    for _ in range(64):
+        learner.buffer.add(
+            rng.normal(size=5),
+            rng.uniform(-1, 1, 2),
+            rng.normal(),
+            rng.normal(size=5),
+            False,
+            rng.normal(size=3),
+            rng.normal(size=3),
+        )
+    return learner
+
+
+def test_learners_whose_critics_read_their_own_observations_batch_exactly_too() -> None:
+    alone, together = (
+        [asymmetric(seed) for seed in range(2)],
+        [asymmetric(seed) for seed in range(2)],
+    )
+    for _ in range(3):
+        losses = [learner.update() for learner in alone]
+        assert update_batch(together) == losses
+    assert all(same(a, b) for a, b in zip(alone, together, strict=True))

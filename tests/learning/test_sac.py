@@ -1,9 +1,10 @@
 import io
 
 import numpy as np
+import pytest
 import torch
 
-from pmdc.learning.sac import SAC, SACConfig
+from pmdc.learning.sac import SAC, ReplayBuffer, SACConfig
 
 SMALL = SACConfig(hidden=(32, 32), learning_starts=64, batch_size=64, buffer_size=1_000)
 
@@ -57,3 +58,29 @@ def test_a_restored_agent_continues_exactly() -> None:
     copy.load_state_dict(torch.load(checkpoint, weights_only=False))
     assert [original.update() for _ in range(3)] == [copy.update() for _ in range(3)]
     assert np.array_equal(original.act(np.ones(1)), copy.act(np.ones(1)))
+
+
+def test_an_asymmetric_critic_values_what_its_own_observation_shows() -> None:
+    # The reward is the critic observation's first entry; the actor sees nothing of it.
+    config = SACConfig(hidden=(32, 32), batch_size=64, learning_starts=0, gamma=0.0)
+    learner = SAC(2, 1, config, seed=0, critic_dim=1)
+    rng = np.random.default_rng(0)
+    for _ in range(256):
+        shown = rng.choice([-1.0, 1.0])
+        action = rng.uniform(-1, 1, 1)
+        learner.buffer.add(np.zeros(2), action, shown, np.zeros(2), False, [shown], [shown])
+    for _ in range(300):
+        learner.update()
+    high, low = (
+        learner.q_values(torch.tensor([[value]]), torch.zeros(1, 1)).mean().item()
+        for value in (1.0, -1.0)
+    )
+    assert high > 0.5 and low < -0.5
+
+
+def test_an_asymmetric_buffer_refuses_a_transition_without_the_critics_observations() -> None:
+    buffer = ReplayBuffer(4, 2, 1, critic_dim=3)
+    with pytest.raises(ValueError, match="critic_observation and next_critic_observation"):
+        buffer.add(np.zeros(2), np.zeros(1), 0.0, np.zeros(2), False)
+    with pytest.raises(ValueError, match="exactly when the buffer has a critic_dim"):
+        ReplayBuffer(4, 2, 1).add(np.zeros(2), np.zeros(1), 0.0, np.zeros(2), False, [0], [0])

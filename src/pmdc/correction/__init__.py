@@ -1,6 +1,15 @@
-"""Delay correction: the state predictors (SBSP, ABSP) and the PMDC wrapper that uses them."""
+"""Delay correction: SBSP, ABSP, the PMDC wrapper and the teleop layout's predictive PD."""
 
-from pmdc.correction.predictors import ABSP, SBSP, StatePredictor
+from pmdc.correction.predictors import ABSP, SBSP, KnownPart, StatePredictor
+from pmdc.correction.teleop import PredictivePD
 from pmdc.correction.wrappers import PREDICTORS, PredictiveDelayCorrection
 
-__all__ = ["ABSP", "PREDICTORS", "SBSP", "PredictiveDelayCorrection", "StatePredictor"]
+__all__ = [
+    "ABSP",
+    "PREDICTORS",
+    "SBSP",
+    "KnownPart",
+    "PredictiveDelayCorrection",
+    "PredictivePD",
+    "StatePredictor",
+]

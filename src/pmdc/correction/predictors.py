@@ -11,19 +11,35 @@ agent wants ``s_{n + alpha}``: where the system will be when its action takes ef
 
 Each step the predictor receives the action just chosen and, when one has arrived, the newest
 real observation ``s_m`` with its true time ``m`` (the channel reports its age, which is random
-under a random observation delay), and returns the prediction one step further.
+under a random observation delay), and returns the prediction one step further. A part of the
+state may also be known *now*, undelayed (:class:`KnownPart`: in the teleoperation layout the
+agent sits beside the local arm); the prediction then starts that part from its true value.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from pmdc.validation import check_integer
 
 Model = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class KnownPart:
+    """Components of the current state ``s_now`` known without delay, and their values.
+
+    Attributes:
+        indices: which components (a slice of the state vector).
+        values: their true values at the agent's current step.
+    """
+
+    indices: slice
+    values: np.ndarray
 
 
 def _checked_state(name: str, state: np.ndarray) -> np.ndarray:
@@ -74,7 +90,11 @@ class StatePredictor(ABC):
         return self._start(_checked_state("the reset observation", state))
 
     def step(
-        self, action: np.ndarray, observation: np.ndarray | None, observed_time: int | None
+        self,
+        action: np.ndarray,
+        observation: np.ndarray | None,
+        observed_time: int | None,
+        known: KnownPart | None = None,
     ) -> np.ndarray:
         """Take the action just chosen (applied ``alpha`` steps later) and the newest arrival.
 
@@ -82,6 +102,8 @@ class StatePredictor(ABC):
             action: the agent's action at this step; it becomes ``u_{now + alpha}``.
             observation: the newest real state received this step, or ``None``.
             observed_time: its time ``m`` (environment steps since reset).
+            known: the part of ``s_{now + 1}`` known undelayed, if any: the prediction starts
+                that part from its true value (after the recalibration against ``s_m``).
 
         Returns:
             The prediction of ``s_{now + 1 + alpha}``, for the agent's next step.
@@ -98,13 +120,15 @@ class StatePredictor(ABC):
             observation = _checked_state("the observation", observation)
             self._latest_time = observed_time
         self._now += 1
-        return self._advance(observation, observed_time)
+        return self._advance(observation, observed_time, known)
 
     @abstractmethod
     def _start(self, state: np.ndarray) -> np.ndarray: ...
 
     @abstractmethod
-    def _advance(self, observation: np.ndarray | None, time: int | None) -> np.ndarray: ...
+    def _advance(
+        self, observation: np.ndarray | None, time: int | None, known: KnownPart | None
+    ) -> np.ndarray: ...
 
 
 class SBSP(StatePredictor):
@@ -117,7 +141,9 @@ class SBSP(StatePredictor):
     to ``now + alpha``. At reset ``alpha`` calls fill it from ``s_0``; afterwards each step makes
     one call, from the newest buffered state and the action just chosen. When a real observation
     ``s_m`` arrives, the error ``s_m - F_m`` is added to every buffered state from ``m`` on (the
-    recalibration step), before the new prediction, so that it builds on corrected states.
+    recalibration step), before the new prediction, so that it builds on corrected states. A
+    part known now is recalibrated the same way, at the current time: its error shifts that part
+    of every buffered state from now on.
     """
 
     def __init__(self, model: Model, alpha: int, initial_action: np.ndarray) -> None:
@@ -131,7 +157,9 @@ class SBSP(StatePredictor):
             self._buffer.append(self._predict(self._buffer[-1], time))
         return self._buffer[-1].copy()
 
-    def _advance(self, observation: np.ndarray | None, time: int | None) -> np.ndarray:
+    def _advance(
+        self, observation: np.ndarray | None, time: int | None, known: KnownPart | None
+    ) -> np.ndarray:
         newest = self._first + len(self._buffer) - 1  # = now - 1 + alpha
         if observation is not None and time is not None and time > newest:
             # alpha = 0 and no observation delay: the state is observed, nothing to predict.
@@ -139,8 +167,21 @@ class SBSP(StatePredictor):
             return observation.copy()
         if observation is not None and time is not None:
             self._recalibrate(observation, time)
+        if known is not None and self._now <= newest:
+            self._recalibrate_part(known)
         self._buffer.append(self._predict(self._buffer[-1], newest))  # line 16
+        if known is not None and self._now > newest:  # alpha = 0: the prediction is s_now
+            self._recalibrate_part(known)
         return self._buffer[-1].copy()
+
+    def _recalibrate_part(self, known: KnownPart) -> None:
+        """Lines 13-15 for the part known now: shift it in ``F_now, ...`` by its error."""
+        offset = self._now - self._first
+        error = known.values - self._buffer[offset][known.indices]
+        for index in range(offset, len(self._buffer)):
+            state = self._buffer[index].copy()  # the buffer may hold the caller's observation
+            state[known.indices] += error
+            self._buffer[index] = state
 
     def _recalibrate(self, observation: np.ndarray, time: int) -> None:
         """Algorithm 1, lines 13-15: shift ``F_m, ..., F_{now + alpha}`` by ``s_m - F_m``."""
@@ -166,13 +207,19 @@ class ABSP(StatePredictor):
         self._observed, self._observed_time = state, 0
         return self._rollout()
 
-    def _advance(self, observation: np.ndarray | None, time: int | None) -> np.ndarray:
+    def _advance(
+        self, observation: np.ndarray | None, time: int | None, known: KnownPart | None
+    ) -> np.ndarray:
         if observation is not None and time is not None:
             self._observed, self._observed_time = observation, time
-        return self._rollout()
+        return self._rollout(known)
 
-    def _rollout(self) -> np.ndarray:
-        state = self._observed
+    def _rollout(self, known: KnownPart | None = None) -> np.ndarray:
+        state = self._observed.copy()
         for time in range(self._observed_time, self._now + self.alpha):
+            if known is not None and time == self._now:
+                state[known.indices] = known.values  # the part known now replaces its roll
             state = self._predict(state, time)
+        if known is not None and self.alpha == 0:  # the prediction is s_now itself
+            state[known.indices] = known.values
         return state.copy()

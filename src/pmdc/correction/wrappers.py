@@ -9,8 +9,11 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from pmdc.correction.predictors import ABSP, SBSP, Model, StatePredictor
-from pmdc.delays import ConstantDelay, RandomDelay
+from pmdc.correction.predictors import ABSP, SBSP, KnownPart, Model, StatePredictor
+from pmdc.correction.teleop import COMMAND_SIZE, LOCAL_PART, AppliedCommands, pd_input_features
+from pmdc.delays import RandomDelay
+from pmdc.delays.views import channel_of, initial_action_of
+from pmdc.envs.teleop import LocalSite
 from pmdc.learning.dynamics import DynamicsConfig, EnsembleDynamics
 
 PREDICTORS: dict[str, type[StatePredictor]] = {"sbsp": SBSP, "absp": ABSP}
@@ -22,7 +25,8 @@ class PredictiveDelayCorrection(
     """Predictive Model Delay Correction: the agent acts on the state ``alpha`` steps ahead.
 
     Wraps a :class:`~pmdc.delays.RandomDelay` channel whose action delay ``alpha`` is constant
-    (the paper's setting; its observation delay may be random). Each step the agent sees
+    (the paper's setting; its observation delay may be random), or held constant at its largest
+    value by a playout buffer. Each step the agent sees
 
     * the predicted state ``s_{t + alpha}``, where the system will be when the action it now
       chooses takes effect, from :class:`~pmdc.correction.predictors.SBSP`
@@ -34,6 +38,19 @@ class PredictiveDelayCorrection(
 
     The reward is the known reward function applied to the predicted state (the paper assumes
     the reward is known), so the agent is credited in the same step as its prediction.
+
+    **The teleoperation layout** (``env`` the :class:`~pmdc.envs.teleop.LocalSite` in front of
+    the channel, :mod:`pmdc.correction.teleop`): the forward link's delay must be constant, or
+    made so by the ``buffer`` controllers' playout buffer, so that the packet sent now lands
+    exactly ``alpha`` steps later. The state predicted is the system's whole observation then:
+    the remote's position and velocity *when the packet lands* and the operator's position,
+    velocity (and scene) *then*, so the ensemble learns the operator's motion besides the
+    remote's. The model's action is what the remote's PD receives, the applied packet's gains
+    and setpoint (:class:`~pmdc.correction.teleop.AppliedCommands`); the local part of the state,
+    known now at the local site, is recalibrated every step like a real observation
+    (:class:`~pmdc.correction.predictors.KnownPart`). The agent's observation adds the local arm's
+    position now between the prediction and the actions, since its setpoint offset is relative
+    to it.
 
     **Model training schedule.** With the default ensemble, every transition the channel
     reveals enters the model's buffer: two observations of consecutive times, with the action
@@ -55,7 +72,8 @@ class PredictiveDelayCorrection(
     ``predictor.total_evaluations`` counts across episodes.
 
     Args:
-        env: the delay channel (a :class:`~pmdc.delays.RandomDelay`) around the system.
+        env: the delay channel (a :class:`~pmdc.delays.RandomDelay`) around the system, or the
+            teleoperation layout's local site in front of it.
         predictor: ``"sbsp"`` or ``"absp"``.
         model: ``model(state, action) -> next state``; by default an
             :class:`~pmdc.learning.dynamics.EnsembleDynamics` built from ``dynamics_config``
@@ -82,7 +100,7 @@ class PredictiveDelayCorrection(
 
     def __init__(
         self,
-        env: RandomDelay,
+        env: RandomDelay | LocalSite,
         predictor: str = "sbsp",
         model: Model | None = None,
         *,
@@ -104,11 +122,20 @@ class PredictiveDelayCorrection(
             seed=seed,
         )
         gym.Wrapper.__init__(self, env)
-        if not isinstance(env, RandomDelay):
-            raise TypeError(f"env must be a RandomDelay channel, got {type(env).__name__}")
-        channel = env
-        if not isinstance(channel.action_delay, ConstantDelay):
-            raise ValueError(f"PMDC needs a constant action delay, got {channel.action_delay!r}")
+        if not isinstance(env, (RandomDelay, LocalSite)) or not isinstance(
+            env.env if isinstance(env, LocalSite) else env, RandomDelay
+        ):
+            raise TypeError(
+                "env must be a RandomDelay channel or the teleop LocalSite in front of one, got "
+                f"{type(env).__name__}"
+            )
+        channel = channel_of(env)
+        delay = channel.action_delay
+        if delay.min_steps != delay.max_steps and not channel.playout:
+            raise ValueError(
+                f"PMDC needs a constant action delay, got {delay!r}; in the teleop layout a "
+                "playout buffer makes it so (controller='buffer')"
+            )
         if channel.action_loss > 0:
             raise ValueError(
                 f"PMDC needs every action to arrive, got action_loss={channel.action_loss}"
@@ -118,16 +145,26 @@ class PredictiveDelayCorrection(
         for name, value in (("train_every", train_every), ("gradient_steps", gradient_steps)):
             if value < 0:
                 raise ValueError(f"{name} must be >= 0, got {value}")
-        state_space, action_space = channel.observation_space, channel.action_space
+        state_space, action_space = channel.observation_space, env.action_space
         if not isinstance(state_space, gym.spaces.Box) or not isinstance(
             action_space, gym.spaces.Box
         ):
             raise TypeError("PMDC needs Box observation and action spaces")
-        state_dim, action_dim = state_space.shape[0], action_space.shape[0]
+        self.site = env if isinstance(env, LocalSite) else None
+        self.alpha = delay.max_steps
+        state_dim = self.state_dim = state_space.shape[0]
+        self._commands = (
+            None if self.site is None else AppliedCommands(self.site.system, steps_ahead=self.alpha)
+        )
         if model is None:
             features = getattr(channel.unwrapped, "model_features", None)
             model = EnsembleDynamics(
-                state_dim, action_dim, dynamics_config, seed=seed, state_features=features
+                state_dim,
+                action_space.shape[0] if self.site is None else COMMAND_SIZE,
+                dynamics_config,
+                seed=seed,
+                state_features=features,
+                action_features=None if self.site is None else pd_input_features,
             )
         if reward_fn is None:
             reward_fn = getattr(channel.unwrapped, "reward_from_observation", None)
@@ -136,19 +173,21 @@ class PredictiveDelayCorrection(
         self.model = model
         self.reward_fn = reward_fn
         self.channel = channel
-        self.alpha = channel.action_delay.min_steps
-        self.predictor = PREDICTORS[predictor](model, self.alpha, channel.initial_action)
+        self.initial_action = initial_action_of(env)
+        model_initial = channel.initial_action if self._commands is None else np.zeros(COMMAND_SIZE)
+        self.predictor = PREDICTORS[predictor](model, self.alpha, model_initial)
         self.train_every, self.gradient_steps = int(train_every), int(gradient_steps)
         self.learn = bool(learn)
         self.defer_training = bool(defer_training)
         self.due_gradient_steps = 0
         self.history_length = channel.stochastic_range
+        predicted = state_dim + (0 if self.site is None else 3)  # and the local position now
         self.observation_space = gym.spaces.Box(
             low=np.concatenate(
-                [np.full(state_dim, -np.inf), np.tile(action_space.low, self.history_length)]
+                [np.full(predicted, -np.inf), np.tile(action_space.low, self.history_length)]
             ),
             high=np.concatenate(
-                [np.full(state_dim, np.inf), np.tile(action_space.high, self.history_length)]
+                [np.full(predicted, np.inf), np.tile(action_space.high, self.history_length)]
             ),
             dtype=np.float64,
         )
@@ -167,10 +206,12 @@ class PredictiveDelayCorrection(
         self._step = self._latest_time = 0
         self._observed = {0: np.asarray(observation, dtype=np.float64)}
         self._history.clear()
-        self._history.extend([self.channel.initial_action.astype(np.float64)] * self.history_length)
+        self._history.extend([self.initial_action.astype(np.float64)] * self.history_length)
+        if self._commands is not None:
+            self.predictor.initial_action = self._commands.reset(self._observed[0])
         prediction = self.predictor.reset(self._observed[0])
         self._predicted = self.alpha > 0
-        return self._augmented(prediction), self._info(info)
+        return self._augmented(prediction, observation), self._info(info)
 
     def step(
         self, action: np.ndarray
@@ -179,9 +220,21 @@ class PredictiveDelayCorrection(
         observation, _, terminated, truncated, info = self.env.step(action)
         time = self._step + 1 - info["observation_age"]
         self._step += 1
-        new_state = np.asarray(observation, dtype=np.float64) if time > self._latest_time else None
+        new_state = None
+        if time > self._latest_time:
+            # The teleop site puts the local arm now into what it returns: the state of time
+            # `time` is the packet as it arrived.
+            new_state = np.asarray(
+                observation if self.site is None else dict(info["arrivals"])[time],
+                dtype=np.float64,
+            )
+        applied, known = np.asarray(action), None
+        if self._commands is not None:
+            applied = self._commands.sent(info["command"])
+            if info["environment_steps"] == self._step:  # the system still runs: its time
+                known = KnownPart(LOCAL_PART, np.asarray(observation[LOCAL_PART], np.float64))
         calls_before = self.predictor.evaluations
-        prediction = self.predictor.step(np.asarray(action), new_state, time)
+        prediction = self.predictor.step(applied, new_state, time, known)
         self._predicted = self.predictor.evaluations > calls_before
         if new_state is not None:
             self._latest_time = time
@@ -195,7 +248,8 @@ class PredictiveDelayCorrection(
             else:
                 self.train_model(self.gradient_steps)
         reward = self.reward_fn(prediction)
-        return self._augmented(prediction), reward, terminated, truncated, self._info(info)
+        augmented = self._augmented(prediction, observation)
+        return augmented, reward, terminated, truncated, self._info(info)
 
     def _collect(self, arrivals: list[tuple[int, np.ndarray]]) -> None:
         """Give the model every true transition revealed: observations of consecutive times."""
@@ -232,10 +286,13 @@ class PredictiveDelayCorrection(
         due, self.due_gradient_steps = self.due_gradient_steps, 0
         return due
 
-    def _augmented(self, prediction: np.ndarray) -> np.ndarray:
-        if not self.history_length:
+    def _augmented(self, prediction: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        parts = [prediction]
+        if self.site is not None:  # the local position now, which the setpoint offset adds to
+            parts.append(np.asarray(observation[LOCAL_PART][:3], dtype=np.float64))
+        if len(parts) == 1 and not self.history_length:
             return prediction
-        return np.concatenate([prediction, *self._history])
+        return np.concatenate([*parts, *self._history])
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
         extra: dict[str, Any] = {"model_evaluations": self.predictor.evaluations}

@@ -102,6 +102,9 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         playout: hold every action until the action delay's largest value has passed since it
             was sent (a playout buffer); refused where that value is not below the system's
             ``episode_steps``, for then no action would ever be applied.
+        observation_playout: the same for observations: each is delivered exactly the
+            observation delay's largest value after it was produced (the conservative agent of
+            Lee et al., 2025, holds both directions so).
         control_period_ms: for millisecond delays; read from ``env.unwrapped.control_period_ms``
             when not given, and then the only value allowed.
         seed: used by the first ``reset()`` called without a seed, for the environment and the
@@ -130,6 +133,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         initial_action: Any = None,
         control_period_ms: float | None = None,
         playout: bool = False,
+        observation_playout: bool = False,
         seed: int | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
@@ -141,6 +145,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             initial_action=initial_action,
             control_period_ms=control_period_ms,
             playout=playout,
+            observation_playout=observation_playout,
             seed=seed,
         )
         gym.Wrapper.__init__(self, env)
@@ -164,6 +169,7 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self.action_loss = _check_loss("action_loss", action_loss)
         self.observation_loss = _check_loss("observation_loss", observation_loss)
         self.playout = bool(playout)
+        self.observation_playout = bool(observation_playout)
         episode_steps = getattr(env.unwrapped, "episode_steps", None)
         if (
             self.playout
@@ -204,8 +210,16 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
 
     @property
     def stochastic_range(self) -> int:
-        """Width of the random part of the round trip: the PMDC view carries this many actions."""
-        return self.max_total_delay - self.action_delay.min_steps - self.observation_delay.min_steps
+        """Width of the random part of the round trip: the PMDC view carries this many actions.
+
+        A playout buffer holds every packet of its direction to that delay's largest value.
+        """
+        action, observation = self.action_delay, self.observation_delay
+        shortest_action = action.max_steps if self.playout else action.min_steps
+        shortest_observation = (
+            observation.max_steps if self.observation_playout else observation.min_steps
+        )
+        return self.max_total_delay - shortest_action - shortest_observation
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -266,7 +280,10 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 _fresh(info),
             )
             if self._environment_done or self._rng.random() >= self.observation_loss:
-                arrival = t + self.observation_delay.sample(self._rng)
+                delay = self.observation_delay.sample(self._rng)
+                if self.observation_playout:  # sampled all the same, as for actions
+                    delay = self.observation_delay.max_steps
+                arrival = t + delay
                 self._observations_in_flight.append((arrival, packet))
             extra = {
                 "action_age": t - sent,

@@ -123,7 +123,7 @@ class DelayAgeObservation(
         space = env.observation_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             raise TypeError(f"observation space must be a flat Box, got {space}")
-        channel = _channel_of(env)
+        channel = channel_of(env)
         self._ages = [
             (key, max(delay.max_steps, 1))
             for key, delay, wanted in (
@@ -158,7 +158,7 @@ class DelayAgeObservation(
         return np.concatenate([observation, ages]).astype(self.observation_space.dtype)
 
 
-def _channel_of(env: gym.Env[Any, Any]) -> RandomDelay:
+def channel_of(env: gym.Env[Any, Any]) -> RandomDelay:
     """The delay channel at or under ``env``."""
     while not isinstance(env, RandomDelay):
         if not isinstance(env, gym.Wrapper):
@@ -175,7 +175,7 @@ def augmented_view(env: gym.Env[Any, Any]) -> DelayAgeObservation:
     observation's age is always there; the action's age only where the action delay is random, a
     playout buffer aside, or its packets may be lost (else it is a constant).
     """
-    channel = _channel_of(env)
+    channel = channel_of(env)
     actions = augmented_view_without_ages(env)
     delay = channel.action_delay
     random_action_delay = delay.min_steps != delay.max_steps and not channel.playout
@@ -184,16 +184,16 @@ def augmented_view(env: gym.Env[Any, Any]) -> DelayAgeObservation:
 
 def augmented_view_without_ages(env: gym.Env[Any, Any]) -> ActionHistoryObservation:
     """A-SAC's view as this project first ran it: the observation and the actions, no ages."""
-    return ActionHistoryObservation(env, _channel_of(env).max_total_delay, _initial_action(env))
+    return ActionHistoryObservation(env, channel_of(env).max_total_delay, initial_action_of(env))
 
 
 def stochastic_view(env: gym.Env[Any, Any]) -> ActionHistoryObservation:
     """PMDC's augmentation: the observation and the last ``stochastic_range`` actions."""
-    return ActionHistoryObservation(env, _channel_of(env).stochastic_range, _initial_action(env))
+    return ActionHistoryObservation(env, channel_of(env).stochastic_range, initial_action_of(env))
 
 
-def _initial_action(env: gym.Env[Any, Any]) -> np.ndarray:
+def initial_action_of(env: gym.Env[Any, Any]) -> np.ndarray:
     """What ``env`` takes as sent before the first step: its own ``initial_action``."""
     return np.asarray(
-        env.initial_action if hasattr(env, "initial_action") else _channel_of(env).initial_action
+        env.initial_action if hasattr(env, "initial_action") else channel_of(env).initial_action
     )

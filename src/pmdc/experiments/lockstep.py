@@ -87,7 +87,9 @@ class SeedRun:
     ) -> None:
         self.config, self.out, self.env = config, out, env
         obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
-        self.agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed)
+        # BPQL's critic reads the true state its view reveals in hindsight.
+        critic_dim = getattr(env, "critic_dim", None)
+        self.agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed, critic_dim=critic_dim)
         self.steps, self.episode, wall_offset = 0, 0, 0.0
         if checkpoint is not None:
             self.agent.load_state_dict(checkpoint["agent"])
@@ -141,10 +143,16 @@ class SeedRun:
         self._reward, self._errors, self._variances = 0.0, [], []  # this episode's
 
     def record(self, action: np.ndarray, result: tuple[Any, ...]) -> None:
-        """Store a step's transition and account for it."""
+        """Store a step's transition (BPQL: those revealed this step) and account for it."""
         next_observation, reward, terminated, truncated, info = result
         assert self.observation is not None  # begin_episode came first
-        self.agent.buffer.add(self.observation, action, float(reward), next_observation, terminated)
+        if self.agent.critic_dim is None:
+            buffer_add = self.agent.buffer.add
+            buffer_add(self.observation, action, float(reward), next_observation, terminated)
+        else:
+            for transition in info["hindsight"]:
+                x, a, true_reward, next_x, critic, next_critic = transition
+                self.agent.buffer.add(x, a, true_reward, next_x, False, critic, next_critic)
         self.observation = next_observation
         self.steps += 1
         self._reward += float(reward)
@@ -279,8 +287,8 @@ def run_lockstep(runs: Sequence[SeedRun], progress: bool | None) -> None:
             for run in active:
                 if run.running:
                     run.guarded(run.record, actions[run], results[run])
-            if not overlapped:
-                _update([r for r in learners if r.running], sac)
+            if not overlapped:  # (BPQL's buffer fills a delay after its first steps)
+                _update([r for r in learners if r.running and r.agent.buffer.size], sac)
             _train_deferred([r for r in deferred if r.running])
             for run in active:
                 if run.running:

@@ -132,9 +132,10 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
     try:
         obs_dim = int(np.prod(probe.observation_space.shape or (0,)))
         action_dim = int(np.prod(probe.action_space.shape or (0,)))
+        critic_dim = getattr(probe, "critic_dim", None)  # BPQL's critic on the true state
     finally:
         probe.close()
-    agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed)
+    agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed, critic_dim=critic_dim)
     agent.load_state_dict(checkpoint["agent"])
     summary = read_json(directory / SUMMARY) if (directory / SUMMARY).is_file() else None
     return TrainedRun(directory, config, agent, checkpoint["dynamics"], summary)

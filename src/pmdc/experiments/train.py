@@ -64,7 +64,7 @@ from pmdc.experiments.settings import (
     setting_keys,
 )
 from pmdc.learning.sac import SAC_PRESETS, SACConfig
-from pmdc.make import METHODS, make_env
+from pmdc.make import METHODS, check_method_delay, make_env
 from pmdc.numbers_csv import is_number
 from pmdc.validation import check_integer, check_seed
 
@@ -123,14 +123,7 @@ class RunConfig:
         # Stored in its canonical text; checked at the system's period before any work.
         substeps_for(self.env.control_period_ms)
         spec = parse_delay(self.delay)
-        action, _ = spec.distributions(self.env.control_period_ms)
-        if self.method.startswith("pmdc") and (
-            action.min_steps != action.max_steps or spec.action_loss > 0
-        ):
-            raise ValueError(
-                f"method {self.method!r} needs a constant, lossless action delay (its predictor "
-                f"looks a fixed alpha steps ahead), got delay {spec.text!r}"
-            )
+        check_method_delay(self.method, spec, self.env.control_period_ms, self.env.controller)
         object.__setattr__(self, "delay", spec.text)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")

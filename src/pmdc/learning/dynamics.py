@@ -123,6 +123,10 @@ class EnsembleDynamics:
         state_features: maps a state to the networks' input features (the action is appended);
             the state itself by default. The local-remote systems add the tracking error and its
             rate, the PD controller's input (``LocalRemoteEnv.model_features``).
+        action_features: maps ``(state, action)`` to the action's input features; the action
+            itself by default. The teleoperation layout gives the remote's PD input, the
+            packet's setpoint against the remote's position
+            (:func:`pmdc.envs.teleop.pd_input_features`).
 
     Attributes:
         last_variance: the members' variance of the latest prediction, averaged over the state's
@@ -147,11 +151,13 @@ class EnsembleDynamics:
         config: DynamicsConfig | None = None,
         seed: int = 0,
         state_features: Callable[[np.ndarray], np.ndarray] | None = None,
+        action_features: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.config = config or DynamicsConfig()
         self.state_dim, self.action_dim = state_dim, action_dim
         self.state_features = state_features or (lambda state: state)
-        input_dim = len(self.state_features(np.zeros(state_dim))) + action_dim
+        self.action_features = action_features or (lambda state, action: action)
+        input_dim = len(self._row(np.zeros(state_dim), np.zeros(action_dim)))
         self._generator = torch.Generator().manual_seed(seed)
         sizes = [input_dim, *self.config.hidden, state_dim]
         self.network = BatchedMLP(self.config.members, sizes, self._generator)
@@ -174,9 +180,13 @@ class EnsembleDynamics:
     def __len__(self) -> int:
         return self._size
 
+    def _row(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """The networks' input for ``(state, action)``, before normalisation."""
+        return np.concatenate([self.state_features(state), self.action_features(state, action)])
+
     def add(self, state: np.ndarray, action: np.ndarray, next_state: np.ndarray) -> None:
         """Store one observed transition ``(s, u, s')``, replacing the oldest when full."""
-        row = np.concatenate([self.state_features(state), action]).astype(np.float64)
+        row = self._row(state, action).astype(np.float64)
         target = np.asarray(next_state, dtype=np.float64)
         if self.config.predict_difference:
             target = target - state
@@ -287,7 +297,7 @@ class EnsembleDynamics:
         if self.gradient_steps == 0:
             return np.repeat(np.asarray(state, dtype=np.float64)[None, :], self.config.members, 0)
         in_mean, in_std, out_mean, out_std = (t.numpy() for t in self._normalisers())
-        row = np.concatenate([self.state_features(state), action])
+        row = self._row(state, action)
         x = ((row - in_mean) / in_std).astype(np.float32)[None, None, :]  # (1, 1, in)
         self._check_bounded("input", x)
         last = len(self._layers) - 1

@@ -15,6 +15,10 @@ tanh-squashed Gaussian policy), built for speed where SB3 pays per-operation ove
   enter the actor's loss as constants;
 * optionally (``bf16=True``) the matrix products run in bfloat16 under ``torch.autocast``,
   which uses the CPU's AMX units: about 5x the fp32 matmul rate on this machine's cores.
+
+With ``critic_dim`` the critics read an observation of their own (an asymmetric actor-critic):
+BPQL's critic on the true state of the undelayed system, learnt in hindsight, while the actor
+acts on the augmented state (:mod:`pmdc.delays.hindsight`).
 """
 
 from __future__ import annotations
@@ -85,24 +89,50 @@ SAC_PRESETS: dict[str, SACConfig] = {
 
 
 class Batch(NamedTuple):
-    """A minibatch of transitions."""
+    """A minibatch of transitions; the critics' observations are the actor's unless given."""
 
     observations: torch.Tensor
     actions: torch.Tensor
     rewards: torch.Tensor
     next_observations: torch.Tensor
     terminations: torch.Tensor
+    critic_observations: torch.Tensor
+    next_critic_observations: torch.Tensor
+
+
+#: The buffer's columns, in :class:`Batch`'s order.
+_COLUMNS = (
+    "observations",
+    "actions",
+    "rewards",
+    "next_observations",
+    "terminations",
+    "critic_observations",
+    "next_critic_observations",
+)
 
 
 class ReplayBuffer:
-    """A ring buffer of transitions in preallocated float32 tensors."""
+    """A ring buffer of transitions in preallocated float32 tensors.
 
-    def __init__(self, capacity: int, obs_dim: int, action_dim: int) -> None:
+    With ``critic_dim`` each transition also holds the critics' own observation and next one.
+    """
+
+    def __init__(
+        self, capacity: int, obs_dim: int, action_dim: int, critic_dim: int | None = None
+    ) -> None:
         self.observations = torch.zeros((capacity, obs_dim))
         self.actions = torch.zeros((capacity, action_dim))
         self.rewards = torch.zeros((capacity, 1))
         self.next_observations = torch.zeros((capacity, obs_dim))
         self.terminations = torch.zeros((capacity, 1))
+        self.asymmetric = critic_dim is not None
+        if critic_dim is None:  # the critics read the actor's observations
+            self.critic_observations = self.observations
+            self.next_critic_observations = self.next_observations
+        else:
+            self.critic_observations = torch.zeros((capacity, critic_dim))
+            self.next_critic_observations = torch.zeros((capacity, critic_dim))
         self.size = self.position = 0
 
     def add(
@@ -112,8 +142,22 @@ class ReplayBuffer:
         reward: float,
         next_observation: np.ndarray,
         terminated: bool,
+        critic_observation: np.ndarray | None = None,
+        next_critic_observation: np.ndarray | None = None,
     ) -> None:
-        """Store one transition; ``terminated`` (not truncation) stops the bootstrap."""
+        """Store one transition; ``terminated`` (not truncation) stops the bootstrap.
+
+        Raises:
+            ValueError: for critic observations missing from an asymmetric buffer, or given to
+                a symmetric one.
+        """
+        if self.asymmetric != (critic_observation is not None) or (
+            (critic_observation is None) != (next_critic_observation is None)
+        ):
+            raise ValueError(
+                "critic_observation and next_critic_observation are needed exactly when the "
+                "buffer has a critic_dim"
+            )
         index = self.position
         self.observations[index] = torch.from_numpy(np.asarray(observation, dtype=np.float32))
         self.actions[index] = torch.from_numpy(np.asarray(action, dtype=np.float32))
@@ -122,35 +166,47 @@ class ReplayBuffer:
             np.asarray(next_observation, dtype=np.float32)
         )
         self.terminations[index, 0] = float(terminated)
+        if self.asymmetric:
+            for column, value in (
+                (self.critic_observations, critic_observation),
+                (self.next_critic_observations, next_critic_observation),
+            ):
+                column[index] = torch.from_numpy(np.asarray(value, dtype=np.float32))
         self.position = (self.position + 1) % len(self.observations)
         self.size = min(self.size + 1, len(self.observations))
 
     def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
         """A uniform minibatch."""
         index = torch.randint(self.size, (batch_size,), generator=generator)
+        observations, next_observations = self.observations[index], self.next_observations[index]
+        if self.asymmetric:
+            critic = self.critic_observations[index], self.next_critic_observations[index]
+        else:
+            critic = observations, next_observations
         return Batch(
-            self.observations[index],
+            observations,
             self.actions[index],
             self.rewards[index],
-            self.next_observations[index],
+            next_observations,
             self.terminations[index],
+            *critic,
         )
+
+    def _stored(self) -> tuple[str, ...]:
+        return _COLUMNS if self.asymmetric else _COLUMNS[:5]
 
     def state_dict(self) -> dict[str, Any]:
         """The stored transitions, for checkpoints."""
-        return {
-            "observations": self.observations[: self.size].clone(),
-            "actions": self.actions[: self.size].clone(),
-            "rewards": self.rewards[: self.size].clone(),
-            "next_observations": self.next_observations[: self.size].clone(),
-            "terminations": self.terminations[: self.size].clone(),
-            "position": self.position,
+        state: dict[str, Any] = {
+            name: getattr(self, name)[: self.size].clone() for name in self._stored()
         }
+        state["position"] = self.position
+        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved."""
         size = len(state["observations"])
-        for name in ("observations", "actions", "rewards", "next_observations", "terminations"):
+        for name in self._stored():
             getattr(self, name)[:size] = state[name]
         self.size, self.position = size, int(state["position"])
 
@@ -187,6 +243,7 @@ class SAC:
         action_dim: size of the action, in ``[-1, 1]``.
         config: hyper-parameters.
         seed: seeds the initial weights, exploration noise and minibatch draws.
+        critic_dim: size of the critics' own observation (BPQL's true state), if they have one.
 
     Example:
         >>> import numpy as np
@@ -197,12 +254,19 @@ class SAC:
         ['actor_loss', 'critic_loss', 'entropy_coefficient']
     """
 
-    def __init__(self, obs_dim: int, action_dim: int, config: SACConfig, seed: int = 0) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        config: SACConfig,
+        seed: int = 0,
+        critic_dim: int | None = None,
+    ) -> None:
         self.config = config
-        self.obs_dim, self.action_dim = obs_dim, action_dim
+        self.obs_dim, self.action_dim, self.critic_dim = obs_dim, action_dim, critic_dim
         self.generator = torch.Generator().manual_seed(seed)
         self.actor = BatchedMLP(1, [obs_dim, *config.hidden, 2 * action_dim], self.generator)
-        sizes = [obs_dim + action_dim, *config.hidden, 1]
+        sizes = [(obs_dim if critic_dim is None else critic_dim) + action_dim, *config.hidden, 1]
         self.critics = BatchedMLP(2, sizes, self.generator)
         self.target_critics = BatchedMLP(2, sizes, self.generator)
         self.target_critics.load_state_dict(self.critics.state_dict())
@@ -214,7 +278,7 @@ class SAC:
         self.actor_adam = AdamState(list(self.actor.parameters()))
         self.critic_adam = AdamState(list(self.critics.parameters()))
         self.entropy_adam = AdamState([self.log_entropy_coefficient])
-        self.buffer = ReplayBuffer(config.buffer_size, obs_dim, action_dim)
+        self.buffer = ReplayBuffer(config.buffer_size, obs_dim, action_dim, critic_dim)
         self.updates = 0
 
     def act(self, observation: np.ndarray, deterministic: bool = False) -> np.ndarray:
@@ -223,7 +287,7 @@ class SAC:
 
     @torch.no_grad()
     def q_values(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """The twin critics' values, ``(batch, .) -> (2, batch, 1)``."""
+        """The twin critics' values, ``(batch, .) -> (2, batch, 1)``, of critic observations."""
         return _q(stacked([self.critics]), observations[None], actions[None])[0]
 
     def random_action(self) -> np.ndarray:
@@ -282,10 +346,11 @@ def _shared_config(agents: Sequence[SAC]) -> SACConfig:
     """The learners' one configuration; batching learners of different shapes is refused."""
     first = agents[0]
     for agent in agents[1:]:
-        if (agent.config, agent.obs_dim, agent.action_dim) != (
+        if (agent.config, agent.obs_dim, agent.action_dim, agent.critic_dim) != (
             first.config,
             first.obs_dim,
             first.action_dim,
+            first.critic_dim,
         ):
             raise ValueError(
                 "learners batched together must share their configuration and dimensions"
@@ -334,9 +399,12 @@ def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
     """
     config = _shared_config(agents)
     batches = [agent.buffer.sample(config.batch_size, agent.generator) for agent in agents]
-    obs, actions, rewards, next_obs, terminations = (
-        torch.stack(part) for part in zip(*batches, strict=True)
-    )
+    columns = list(zip(*batches, strict=True))
+    if agents[0].critic_dim is None:  # the critics read the actor's observations
+        columns = columns[:5]
+    stacked_columns = [torch.stack(part) for part in columns]
+    obs, actions, rewards, next_obs, terminations = stacked_columns[:5]
+    critic_obs, next_critic_obs = stacked_columns[5:] or (obs, next_obs)
     log_alpha = torch.stack([agent.log_entropy_coefficient for agent in agents])[:, :, None]
     alpha = log_alpha.detach().exp()  # (seeds, 1, 1)
     actors = stacked([agent.actor for agent in agents])
@@ -347,10 +415,10 @@ def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
                 mlp_forward(*actors, next_obs), _noise(agents, config.batch_size)
             )
             targets = stacked([agent.target_critics for agent in agents])
-            next_q = _q(targets, next_obs, next_actions)
+            next_q = _q(targets, next_critic_obs, next_actions)
             soft_value = next_q.min(dim=1).values - alpha * next_log_prob
             target = rewards + config.gamma * (1.0 - terminations) * soft_value
-        q = _q(stacked(critic_nets), obs, actions)
+        q = _q(stacked(critic_nets), critic_obs, actions)
         critic_loss = 0.5 * functional.mse_loss(q, target[:, None].expand_as(q), reduction="none")
         critic_loss = critic_loss.mean(dim=(2, 3)).sum(dim=1)  # SB3: half the sum over critics
     critic_loss.sum().backward()  # type: ignore[no-untyped-call]
@@ -361,7 +429,8 @@ def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
             mlp_forward(*actors, obs), _noise(agents, config.batch_size)
         )
         # The updated critics, as constants: the actor's loss must not train them.
-        q_policy = _q(stacked(critic_nets, detach=True), obs, policy_actions).min(dim=1).values
+        critics = stacked(critic_nets, detach=True)
+        q_policy = _q(critics, critic_obs, policy_actions).min(dim=1).values
         actor_loss = (alpha * log_prob - q_policy).mean(dim=(1, 2))
     actor_loss.sum().backward()  # type: ignore[no-untyped-call]
     adam_step([agent.actor_adam for agent in agents], config.learning_rate)

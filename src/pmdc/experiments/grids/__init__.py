@@ -13,7 +13,8 @@ report's headings for delays and methods. A three-line grid::
     methods = ["sac", "pmdc"]
     delays = ["paper-90-130"]
 
-``paper.toml`` and ``quick.toml`` ship in this package: :data:`GRIDS`.
+``paper.toml``, ``quick.toml`` and ``teleop.toml`` (issue 18's learners on the teleoperation layout)
+ship in this package: :data:`GRIDS`.
 """
 
 from __future__ import annotations
@@ -324,7 +325,7 @@ def _from_toml(data: bytes, origin: str, stem: str, folder: Path | None) -> Grid
     return Grid.from_dict(merged, f"grid file {origin!r}")
 
 
-_SHIPPED = ("paper", "quick")
+_SHIPPED = ("paper", "quick", "teleop")
 
 
 def _shipped_fields(name: str) -> dict[str, Any]:

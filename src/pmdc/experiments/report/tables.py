@@ -35,6 +35,8 @@ LABELS = {
     "asac": "A-SAC",
     "asac-no-age": "A-SAC, no ages",
     "sac": "SAC",
+    "bpql": "BPQL",
+    "conservative-bpql": "conservative agent (BPQL)",
     "pd": "fixed-gain PD, grid-tuned",
     "pd-extrapolation": "PD, extrapolation",
     "pd-buffer": "PD, playout buffer",
