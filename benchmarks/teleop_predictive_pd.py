@@ -182,7 +182,8 @@ def table(out: Path) -> str:
         "| predictive / classical |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for path in sorted(out.glob("*/*.json")):
+    paths = [out / operator / f"{delay}.json" for operator in OPERATORS for delay in DELAYS]
+    for path in [path for path in paths if path.exists()]:
         result = json.loads(path.read_text())
         classical = best_classical(result["operator"], result["delay"])
         reference = (

@@ -108,7 +108,8 @@ def test_reproduce_and_report_refuse_bad_input_in_one_line(
     assert main(["reproduce", "--grid", "quick", "--out", ""]) == 2
     assert "out must name a directory, got ''" in capsys.readouterr().err
     assert main(["reproduce", "--grid", "huge", "--out", str(tmp_path)]) == 2
-    assert "grid must be one of ['paper', 'quick', 'teleop'] or a .toml grid file" in capsys.readouterr().err
+    expected = "grid must be one of ['paper', 'quick', 'teleop'] or a .toml grid file"
+    assert expected in capsys.readouterr().err
 
 
 def test_train_refuses_out_of_range_numbers_before_writing(

@@ -44,7 +44,7 @@ def test_each_method_trains_and_writes_its_run_directory(tmp_path: Path, method:
         assert all(int(row["model_evaluations"]) > 0 for row in metrics)
 
 
-@pytest.mark.parametrize("method", ["pmdc", "pmdc-absp"])
+@pytest.mark.parametrize("method", ["pmdc", "pmdc-absp", "bpql"])
 def test_resuming_gives_the_same_metrics_as_training_straight(tmp_path: Path, method: str) -> None:
     # 1,200 steps: past SAC's learning_starts (500) and the ensemble's (1,000 transitions).
     straight = tmp_path / "straight"
