@@ -147,8 +147,9 @@ class SeedRun:
         next_observation, reward, terminated, truncated, info = result
         assert self.observation is not None  # begin_episode came first
         if self.agent.critic_dim is None:
-            buffer_add = self.agent.buffer.add
-            buffer_add(self.observation, action, float(reward), next_observation, terminated)
+            self.agent.buffer.add(
+                self.observation, action, float(reward), next_observation, terminated
+            )
         else:
             for transition in info["hindsight"]:
                 x, a, true_reward, next_x, critic, next_critic = transition
