@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from pmdc.cli import main
+from pmdc.experiments.baseline import FixedGainRunConfig, run_fixed_gains
 from pmdc.experiments.grids import GRIDS, Grid, load_grid
 from pmdc.experiments.report import collect
 
@@ -29,11 +30,23 @@ def test_the_teleop_grid_puts_the_constant_delay_methods_behind_the_playout_buff
     assert len(jobs) == 4 * (4 + 6)  # the classical rows and the learners, per delay
     for name, config in jobs.items():
         method = name.split("/")[0]
-        assert config.env.command == "gains+setpoint" and config.env.operator == "human"
+        classical = method.startswith("pd")
+        assert config.env.command == ("gains" if classical else "gains+setpoint")
+        assert config.env.operator == "human"
         if method in ("pmdc", "pmdc-absp", "bpql"):
             assert config.env.controller == "buffer"
         elif not method.startswith("pd"):
             assert config.env.controller == "hold"
+
+
+def test_the_teleop_grids_classical_rows_run(tmp_path: Path) -> None:
+    row = next(job for job in GRIDS["teleop"].jobs(1) if job.name.startswith("pd-buffer/"))
+    assert isinstance(row.config, FixedGainRunConfig)
+    small = dataclasses.replace(
+        row.config, env_id=POINT_MASS, kp_grid=(20.0,), kd_grid=(0.0,), tuning_episodes=1,
+        eval_episodes=1,
+    )  # fmt: skip
+    assert run_fixed_gains(small, tmp_path / "pd-buffer")["eval_episodes"] == 1
 
 
 def test_a_users_grid_runs_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

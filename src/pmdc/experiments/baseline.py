@@ -229,6 +229,11 @@ class FixedGainRunConfig:
         object.__setattr__(self, "delay", spec.text)
         if self.env_id not in pmdc.ENV_IDS:
             raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
+        if self.env.command != "gains":
+            raise ValueError(
+                f"env.command must be 'gains' for a fixed-gain PD (its action is the gains "
+                f"alone), got {self.env.command!r}"
+            )
         check_seed("seed", self.seed)
         for name in ("tuning_episodes", "eval_episodes"):
             check_integer(name, getattr(self, name), minimum=1)

@@ -195,7 +195,11 @@ class Grid:
         )
 
     def jobs(self, seeds: int | None = None) -> list[Job]:
-        """Every run of the grid, seed by seed, so that an interrupted sweep has whole seeds."""
+        """Every run of the grid, seed by seed, so that an interrupted sweep has whole seeds.
+
+        Within a seed the cells go delay by delay, so that a sweep run in order completes whole
+        columns of its table (every method at one delay) first.
+        """
         if seeds is not None:
             check_integer("seeds", seeds, minimum=1, maximum=MAX_SEEDS)
         seeds = self.seeds if seeds is None else seeds
@@ -212,10 +216,11 @@ class Grid:
                         kd_grid=self.pd_kd_grid,
                         tuning_episodes=self.pd_tuning_episodes,
                         eval_episodes=self.eval_episodes,
-                        env=dataclasses.replace(system, controller=controller),
+                        # A fixed-gain row commands its gains alone, whatever the learners do.
+                        env=dataclasses.replace(system, controller=controller, command="gains"),
                     )
                     jobs.append(Job(f"{row}/{delay}/seed-{seed}", pd))
-            cells = [(method, delay) for method in self.methods for delay in self.delays]
+            cells = [(method, delay) for delay in self.delays for method in self.methods]
             if self.delay_free_reference:
                 cells.append((self.methods[0], "none"))
             for method, delay in cells:
