@@ -183,3 +183,19 @@ def test_an_operator_returning_garbage_is_reported() -> None:
     environment.reset(seed=0)
     with pytest.raises(ValueError, match=r"operator must return a finite action of shape \(3,\)"):
         environment.step(np.zeros(2))
+
+
+def test_fetch_push_observations_are_the_librarys_bit_for_bit() -> None:
+    from pmdc.envs.local_remote import _fetch_push_class
+
+    ours = _fetch_push_class()(reward_type="dense")
+    library = ours.__class__.__mro__[1](reward_type="dense")
+    rng = np.random.default_rng(0)
+    for seed in range(2):
+        expected, _ = library.reset(seed=seed)
+        got, _ = ours.reset(seed=seed)
+        for _ in range(60):
+            assert all(np.array_equal(got[key], expected[key]) for key in expected)
+            action = rng.uniform(-1.0, 1.0, size=4)
+            expected, *_ = library.step(action)
+            got, *_ = ours.step(action)

@@ -23,8 +23,62 @@ def _fetch_push_class() -> Any:
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering
     # gymnasium-robotics prints a notice about unrelated Adroit environments on import.
     with contextlib.redirect_stderr(io.StringIO()):
+        import mujoco
         from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
-    return MujocoFetchPushEnv
+        from gymnasium_robotics.utils import rotations
+
+    class FetchPush(MujocoFetchPushEnv):  # type: ignore[misc, valid-type]
+        """FetchPush-v4 whose observation reads its sites and joints by indices found once.
+
+        gymnasium-robotics' ``generate_mujoco_observations`` looks each site and joint up by
+        name at every step, and reads all of the robot's joints to keep the gripper fingers'
+        two: about a third of a FetchPush step here (``benchmarks/fetch_observation.py``).
+        This is the same arithmetic on the same numbers, so the observation is bit-identical
+        (``tests/envs/test_local_remote_envs.py``).
+        """
+
+        def _initialize_simulation(self) -> None:  # the model loads here, before any step
+            super()._initialize_simulation()
+            model = self.model
+            self._grip, self._object = (
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+                for name in ("robot0:grip", "object0")
+            )
+            robot = [name for name in self._model_names.joint_names if name.startswith("robot")]
+            fingers = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot[-2:]]
+            self._finger_qpos = model.jnt_qposadr[fingers]
+            self._finger_qvel = model.jnt_dofadr[fingers]
+
+        def _site_velocities(self, site: int) -> tuple[np.ndarray, np.ndarray]:
+            jacp, jacr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+            mujoco.mj_jacSite(self.model, self.data, jacp, jacr, site)
+            return jacp @ self.data.qvel, jacr @ self.data.qvel
+
+        def generate_mujoco_observations(self) -> tuple[np.ndarray, ...]:
+            data = self.data
+            dt = self.n_substeps * self.model.opt.timestep
+            grip_pos = data.site_xpos[self._grip]
+            grip_velp = self._site_velocities(self._grip)[0] * dt
+            object_pos = data.site_xpos[self._object]
+            object_rot = rotations.mat2euler(data.site_xmat[self._object].reshape(3, 3))
+            object_velp, object_velr = (v * dt for v in self._site_velocities(self._object))
+            object_rel_pos = object_pos - grip_pos
+            object_velp -= grip_velp
+            gripper_state = data.qpos[self._finger_qpos]
+            gripper_vel = data.qvel[self._finger_qvel] * dt
+            return (
+                grip_pos,
+                object_pos,
+                object_rel_pos,
+                gripper_state,
+                object_rot,
+                object_velp,
+                object_velr,
+                grip_velp,
+                gripper_vel,
+            )
+
+    return FetchPush
 
 
 class LocalRemotePushEnv(LocalRemoteEnv):
