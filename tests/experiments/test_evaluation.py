@@ -48,8 +48,14 @@ def test_the_teleoperation_layout_s_metrics_are_recorded_and_read_back(tmp_path:
     operating = -evaluation.rewards[:, :50].mean()
     assert summary["eval_tracking_error"] == pytest.approx(operating)
     assert 0.0 <= summary["eval_remote_success"] <= 1.0
+    assert evaluation.operator_success is not None and evaluation.setpoints is not None
+    assert summary["eval_operator_success"] == evaluation.operator_success.mean()
+    # The setpoint and its error are the same record: the remote's distance from what it held.
+    distance = np.linalg.norm(evaluation.remote_positions - evaluation.setpoints, axis=-1)
+    np.testing.assert_allclose(distance, evaluation.setpoint_errors)
     evaluation.save(tmp_path / "evaluation.npz")
     again = Evaluation.load(tmp_path / "evaluation.npz")
     assert again.summary() == summary
+    np.testing.assert_array_equal(again.setpoints, evaluation.setpoints)
     paper = evaluate(pmdc.make_env("pmdc/LocalRemotePointMass-v0", seed=0), lambda _: action, 1, 0)
     assert paper.setpoint_errors is None and "eval_tracking_error" not in paper.summary()

@@ -18,6 +18,12 @@ import numpy as np
 
 from pmdc.experiments.rundir import atomic_path
 
+#: The fields an ``evaluation.npz`` may lack: written before they were recorded, or of the paper's
+#: layout.
+_OPTIONAL = (
+    "gains", "setpoint_errors", "settling", "remote_success", "operator_success", "setpoints",
+)  # fmt: skip
+
 #: Evaluation episodes draw their seeds from ``seed + EVALUATION_SEED_OFFSET``, away from training.
 EVALUATION_SEED_OFFSET = 1_000_003
 
@@ -46,6 +52,10 @@ class Evaluation:
             ``None`` in the paper's layout.
         settling: whether each step lies after the operator's episode (teleop layout).
         remote_success: whether each episode's remote did its own task (teleop layout).
+        operator_success: whether each episode's operator did its task at the last step
+            (teleop layout; ``None`` in files written before it was recorded).
+        setpoints: the setpoint the remote PD held at every step, ``(episodes, steps, 3)``
+            (teleop layout; ``None`` in files written before it was recorded).
     """
 
     rewards: np.ndarray
@@ -55,13 +65,15 @@ class Evaluation:
     setpoint_errors: np.ndarray | None = None
     settling: np.ndarray | None = None
     remote_success: np.ndarray | None = None
+    operator_success: np.ndarray | None = None
+    setpoints: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
         """The figures ``summary.json`` stores: Table II's mean ± std of the per-step reward.
 
         In the teleoperation layout also its three metrics: the tracking error and the setpoint
         error over the operator's episode (the settling steps left out), and the remote's
-        success rate.
+        success rate, and the operator's where it was recorded.
         """
         summary = {
             "eval_episodes": int(self.rewards.shape[0]),
@@ -74,6 +86,8 @@ class Evaluation:
             summary["eval_tracking_error"] = float(-self.rewards[operating].mean())
             summary["eval_setpoint_error"] = float(self.setpoint_errors[operating].mean())
             summary["eval_remote_success"] = float(self.remote_success.mean())
+            if self.operator_success is not None:
+                summary["eval_operator_success"] = float(self.operator_success.mean())
         return summary
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -83,7 +97,7 @@ class Evaluation:
             "local_positions": self.local_positions,
             "remote_positions": self.remote_positions,
         }
-        for name in ("gains", "setpoint_errors", "settling", "remote_success"):
+        for name in _OPTIONAL:
             if getattr(self, name) is not None:
                 arrays[name] = getattr(self, name)
         with atomic_path(path) as temporary, temporary.open("wb") as file:
@@ -95,7 +109,7 @@ class Evaluation:
         with np.load(path) as arrays:
             optional = {
                 name: arrays[name] if name in arrays.files else None
-                for name in ("gains", "setpoint_errors", "settling", "remote_success")
+                for name in _OPTIONAL
             }
             return cls(
                 rewards=arrays["rewards"],
@@ -134,7 +148,7 @@ def evaluate(
     if learning is not None:
         env.learn = False
     rewards, local, remote, gains = [], [], [], []
-    setpoint_errors, settling, remote_success = [], [], []
+    setpoint_errors, settling, remote_success, operator_success, setpoints = [], [], [], [], []
     teleop = False  # the local site of the teleoperation layout reports the packets it sends
     try:
         for episode in range(episodes):
@@ -154,6 +168,8 @@ def evaluate(
             setpoint_errors.append([step["setpoint_error"] for step in steps])
             settling.append([step["settling"] for step in steps])
             remote_success.append(steps[-1]["remote_success"])
+            operator_success.append(steps[-1]["operator_success"])
+            setpoints.append([step["setpoint"] for step in steps])
     finally:
         if learning is not None:
             env.learn = learning
@@ -165,4 +181,6 @@ def evaluate(
         setpoint_errors=np.asarray(setpoint_errors, dtype=np.float64) if teleop else None,
         settling=np.asarray(settling, dtype=bool) if teleop else None,
         remote_success=np.asarray(remote_success, dtype=bool) if teleop else None,
+        operator_success=np.asarray(operator_success, dtype=bool) if teleop else None,
+        setpoints=np.asarray(setpoints, dtype=np.float64) if teleop else None,
     )
