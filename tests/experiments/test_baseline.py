@@ -64,7 +64,7 @@ def test_a_fixed_gain_run_writes_a_run_directory(tmp_path: Path) -> None:
         run_fixed_gains(dataclasses.replace(config, eval_episodes=4), tmp_path / "pd")
     with pytest.raises(ValueError, match="'slow' is neither a preset"):
         FixedGainRunConfig(delay="slow")
-    with pytest.raises(ValueError, match="env.command must be 'gains' for a fixed-gain PD"):
+    with pytest.raises(ValueError, match=r"env\.command must be 'gains' for a fixed-gain PD"):
         FixedGainRunConfig(delay="teleop-90-130", env=SystemConfig(command="gains+setpoint"))
 
 

@@ -27,7 +27,7 @@ def _fetch_push_class() -> Any:
         from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
         from gymnasium_robotics.utils import rotations
 
-    class FetchPush(MujocoFetchPushEnv):  # type: ignore[misc, valid-type]
+    class FetchPush(MujocoFetchPushEnv):  # type: ignore[misc]
         """FetchPush-v4 whose observation reads its sites and joints by indices found once.
 
         gymnasium-robotics' ``generate_mujoco_observations`` looks each site and joint up by

@@ -107,10 +107,7 @@ class Evaluation:
     def load(cls, path: str | os.PathLike[str]) -> Evaluation:
         """Read what :meth:`save` wrote."""
         with np.load(path) as arrays:
-            optional = {
-                name: arrays[name] if name in arrays.files else None
-                for name in _OPTIONAL
-            }
+            optional = {name: arrays[name] if name in arrays.files else None for name in _OPTIONAL}
             return cls(
                 rewards=arrays["rewards"],
                 local_positions=arrays["local_positions"],

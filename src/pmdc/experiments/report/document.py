@@ -9,6 +9,7 @@ from pathlib import Path
 
 from pmdc.experiments.blocks import mark
 from pmdc.experiments.grids import Grid
+from pmdc.experiments.report import teleop
 from pmdc.experiments.report.collect import Cells, Run, collect
 from pmdc.experiments.report.figures import figure_training, figure_trajectories, figure_variance
 from pmdc.experiments.report.published import PAPER_TABLE_I
@@ -46,6 +47,9 @@ BLOCKS = (
     "table-ii-final-episode",
     "failed-episodes",
     "table-i",
+    "teleop-tracking",
+    "teleop-against-classical",
+    "teleop-goal",
 )
 
 
@@ -72,7 +76,31 @@ def _teleoperation_section(grid: Grid, cells: Cells) -> list[str]:
     if not table:
         return []
     return [
-        "## Teleoperation metrics",
+        "## Teleoperation: against the best classical controller",
+        "",
+        "Tracking error against the operator's current position (mm, over the operator's "
+        "episode): the interquartile mean over seeds of each run's mean, with its 95% bootstrap "
+        "interval; the best classical controller at each delay (the lowest of the fixed-gain "
+        "PD rows) in bold:",
+        "",
+        *mark("teleop-tracking", teleop.table_tracking(grid, cells)),
+        "",
+        "Each learned method against that controller: the change of the interquartile tracking "
+        "error, the probability that a run of the method tracks better than a run of the "
+        "controller (0.5 is even), and the exact two-sided Mann-Whitney p-value (at best 0.008 "
+        "for 5 seeds against 5):",
+        "",
+        *mark("teleop-against-classical", teleop.table_against_classical(grid, cells)),
+        "",
+        f"The goal (issue 18): at every delay a learned method tracks at least "
+        f"{teleop.GOAL_IMPROVEMENT:.0%} better than the best classical controller, with p < "
+        f"{teleop.GOAL_P_VALUE:g}, and the remote's task success is at most "
+        f"{100 * teleop.GOAL_SUCCESS_GAP:.0f} points below the operator's (both over the "
+        "evaluation episodes). The learned method that tracks best at each delay:",
+        "",
+        *mark("teleop-goal", teleop.table_goal(grid, cells)),
+        "",
+        "### Teleoperation metrics",
         "",
         "For the runs in the teleoperation layout (the operator's command on the link): tracking "
         "error against the operator's current position / against the setpoint the remote held "

@@ -37,6 +37,13 @@ def pooled_reward(runs: Sequence[Run], statistic: str = "evaluation") -> tuple[f
     return float(means.mean()), float(np.sqrt(np.mean(stds**2) + means.var()))
 
 
+def iqm(scores: Sequence[float]) -> float:
+    """Interquartile mean: the mean of the middle half of ``scores`` (rliable's aggregate_iqm)."""
+    from scipy import stats
+
+    return float(stats.trim_mean(np.asarray(scores, dtype=np.float64), 0.25, axis=None))
+
+
 def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, float]:
     """Interquartile mean of ``scores`` (one per seed) and its 95% bootstrap interval."""
     from rliable import library, metrics

@@ -1,0 +1,155 @@
+"""The teleoperation grid's tables: tracking, the best classical controller, issue 18's goal.
+
+Every figure is in millimetres of tracking error against the operator's current position over
+the operator's episode (``eval_tracking_error``), lower is better. The best classical controller
+at a delay is the fixed-gain PD row with the lowest interquartile mean there; a learned method is
+scored against it by the change in interquartile mean, the probability that one of its runs
+tracks better than one of the controller's, and the exact Mann-Whitney p-value (5 seeds against
+5 can reach 0.008 at best). The goal's table checks issue 18's goal cell by cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from pmdc.experiments.grids import Grid, is_pd_row
+from pmdc.experiments.report.collect import Cells, Run
+from pmdc.experiments.report.statistics import improvement_probability, iqm, iqm_interval
+from pmdc.experiments.report.tables import delay_labels, markdown_table, method_label, row_methods
+
+#: Issue 18's goal: at least this much less tracking error than the best classical controller,
+GOAL_IMPROVEMENT = 0.30
+#: at this significance,
+GOAL_P_VALUE = 0.01
+#: with the remote's task success at most this far below the operator's.
+GOAL_SUCCESS_GAP = 0.05
+
+
+def tracking_by_seed(runs: Sequence[Run]) -> dict[int, float]:
+    """Each finished teleop run's tracking error (m), by seed."""
+    return {
+        run.seed: float(run.summary["eval_tracking_error"])
+        for run in runs
+        if "eval_tracking_error" in run.summary
+    }
+
+
+def best_classical(grid: Grid, cells: Cells, delay: str) -> str | None:
+    """The classical row with the lowest interquartile tracking error at ``delay``; None if none."""
+    scores = {
+        row: iqm(list(errors.values()))
+        for row, _ in grid.pd_rows
+        if (errors := tracking_by_seed(cells.get(row, delay)))
+    }
+    return min(scores, key=scores.__getitem__) if scores else None
+
+
+def operator_success(cells: Cells, delay: str) -> float | None:
+    """The operator's success over the evaluation episodes at ``delay``, mean over seeds.
+
+    The operator's arm does not feel the remote, so every run of a seed has the same operator
+    episodes: each seed counts once, from any run that recorded it.
+    """
+    by_seed: dict[int, float] = {}
+    for (_, cell_delay), runs in cells.finished.items():
+        if cell_delay == delay:
+            for run in runs:
+                if "eval_operator_success" in run.summary:
+                    by_seed[run.seed] = float(run.summary["eval_operator_success"])
+    return float(np.mean(list(by_seed.values()))) if by_seed else None
+
+
+def remote_success(runs: Sequence[Run]) -> float:
+    """The remote's task success over the runs' evaluation episodes, mean over runs."""
+    return float(np.mean([run.summary["eval_remote_success"] for run in runs]))
+
+
+def against(learned: dict[int, float], classical: dict[int, float]) -> tuple[float, float, float]:
+    """Change of the interquartile tracking error, P(a learned run tracks better), exact p."""
+    change = iqm(list(learned.values())) / iqm(list(classical.values())) - 1.0
+    probability, p_value = improvement_probability(
+        [-error for error in learned.values()], [-error for error in classical.values()]
+    )
+    return change, probability, p_value
+
+
+def table_tracking(grid: Grid, cells: Cells) -> list[str]:
+    """Interquartile tracking error (mm) with its 95% bootstrap interval, per cell.
+
+    The best classical controller at each delay is in bold; [] when no run has the metrics.
+    """
+    best = {delay: best_classical(grid, cells, delay) for delay in grid.delays}
+    rows, found = [], False
+    for method in row_methods(grid):
+        row = [method_label(grid, method)]
+        for delay in grid.delays:
+            errors = tracking_by_seed(cells.get(method, delay))
+            if not errors:
+                row.append("–")
+                continue
+            found = True
+            middle, low, high = (1000 * v for v in iqm_interval(list(errors.values())))
+            text = f"{middle:.1f} [{low:.1f}, {high:.1f}]{cells.count(method, delay)}"
+            row.append(f"**{text}**" if method == best[delay] else text)
+        rows.append(row)
+    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows) if found else []
+
+
+def table_against_classical(grid: Grid, cells: Cells) -> list[str]:
+    """Each learned method against the best classical controller at each delay."""
+    best = {delay: best_classical(grid, cells, delay) for delay in grid.delays}
+    if not any(best.values()):
+        return []
+    rows = [["best classical", *(method_label(grid, b) if b else "–" for b in best.values())]]
+    for method in (m for m in row_methods(grid) if not is_pd_row(m)):
+        row = [method_label(grid, method)]
+        for delay, classical in best.items():
+            learned = tracking_by_seed(cells.get(method, delay))
+            if not learned or classical is None:
+                row.append("–")
+                continue
+            change, probability, p_value = against(
+                learned, tracking_by_seed(cells.get(classical, delay))
+            )
+            row.append(f"{change:+.0%} (P = {probability:.2f}, p = {p_value:.2g})")
+        rows.append(row)
+    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
+
+
+def table_goal(grid: Grid, cells: Cells) -> list[str]:
+    """Per delay, the learned method that tracks best, and whether it meets issue 18's goal."""
+    rows = []
+    for delay, label in zip(grid.delays, delay_labels(grid, grid.delays), strict=True):
+        classical = best_classical(grid, cells, delay)
+        learned = {
+            method: errors
+            for method in grid.methods
+            if (errors := tracking_by_seed(cells.get(method, delay)))
+        }
+        if classical is None or not learned:
+            rows.append([label, *["–"] * 6])
+            continue
+        method = min(learned, key=lambda m: iqm(list(learned[m].values())))
+        change, _, p_value = against(learned[method], tracking_by_seed(cells.get(classical, delay)))
+        remote, operator = remote_success(cells.get(method, delay)), operator_success(cells, delay)
+        met = (
+            change <= -GOAL_IMPROVEMENT
+            and p_value < GOAL_P_VALUE
+            and operator is not None
+            and remote >= operator - GOAL_SUCCESS_GAP
+        )
+        rows.append(
+            [
+                label,
+                method_label(grid, method) + cells.count(method, delay),
+                f"{change:+.0%} against {method_label(grid, classical)}",
+                f"{p_value:.2g}",
+                f"{remote:.0%}",
+                "–" if operator is None else f"{operator:.0%}",
+                "yes" if met else "no",
+            ]
+        )
+    header = ["delay", "best learned", "tracking error", "p", "remote success"]
+    return markdown_table([*header, "operator success", "goal met"], rows)

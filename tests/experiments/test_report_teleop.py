@@ -1,0 +1,73 @@
+"""The teleop grid's tables: the best classical controller, the comparison and the goal."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from pmdc.experiments.grids import GRIDS
+from pmdc.experiments.report import Run
+from pmdc.experiments.report.collect import Cells
+from pmdc.experiments.report.statistics import iqm
+from pmdc.experiments.report.teleop import (
+    against,
+    best_classical,
+    operator_success,
+    table_against_classical,
+    table_goal,
+)
+
+GRID = dataclasses.replace(
+    GRIDS["teleop"],
+    methods=("sac", "pmdc"),
+    delays=("teleop-90-130",),
+    overrides={"pmdc": ("env.controller=buffer",)},
+)
+DELAY = "teleop-90-130"
+
+
+def _cell(method: str, errors: list[float], remote: float = 0.5, **extra: float) -> list[Run]:
+    def summary(error: float) -> dict[str, float]:
+        return {"eval_tracking_error": error, "eval_remote_success": remote, **extra}
+
+    return [
+        Run(method, DELAY, seed, Path("."), "finished", summary=summary(error))
+        for seed, error in enumerate(errors)
+    ]
+
+
+def _cells(pmdc_errors: list[float], pmdc_remote: float) -> Cells:
+    runs = [
+        *_cell("pd", [0.10, 0.11, 0.12, 0.13, 0.14]),
+        *_cell("pd-extrapolation", [0.08, 0.09, 0.10, 0.11, 0.30]),  # best by IQM, not by mean
+        *_cell("sac", [0.20] * 5, eval_operator_success=0.6),
+        *_cell("pmdc", pmdc_errors, remote=pmdc_remote),
+    ]
+    return Cells(runs, seeds=5)
+
+
+def test_the_interquartile_mean_is_the_mean_of_the_middle_half() -> None:
+    assert iqm([0.0, 1.0, 2.0, 3.0, 100.0, -100.0, 4.0, 5.0]) == pytest.approx(2.5)
+
+
+def test_the_best_classical_controller_has_the_lowest_interquartile_error() -> None:
+    cells = _cells([0.05] * 5, 0.6)
+    assert best_classical(GRID, cells, DELAY) == "pd-extrapolation"
+    assert best_classical(GRID, Cells([], 5), DELAY) is None
+
+
+def test_a_method_half_the_error_on_every_seed_is_scored_so() -> None:
+    change, probability, p_value = against(
+        {seed: 0.05 for seed in range(5)}, {seed: 0.10 + 0.01 * seed for seed in range(5)}
+    )
+    assert change == pytest.approx(0.05 / 0.12 - 1.0)  # the IQM of 5 drops one at each end
+    assert probability == 1.0 and p_value == pytest.approx(2 / 252)  # 5 against 5, exact
+    assert "P = 1.00, p = 0.0079" in "\n".join(table_against_classical(GRID, _cells([0.05] * 5, 0)))
+
+
+def test_the_goal_needs_the_improvement_the_p_value_and_the_remotes_success() -> None:
+    assert operator_success(_cells([0.05] * 5, 0.6), DELAY) == pytest.approx(0.6)
+    met = table_goal(GRID, _cells([0.05, 0.05, 0.05, 0.05, 0.06], 0.56))[-1]
+    assert met.startswith("| teleop-90-130 | PMDC (SBSP) |") and met.endswith("| yes |")
+    assert table_goal(GRID, _cells([0.05] * 5, 0.54))[-1].endswith("| no |")  # remote 6 below
+    assert table_goal(GRID, _cells([0.08] * 5, 0.6))[-1].endswith("| no |")  # 20% better only
