@@ -39,6 +39,19 @@ def test_the_teleop_grid_puts_the_constant_delay_methods_behind_the_playout_buff
             assert config.env.controller == "hold"
 
 
+def test_the_teleop_ablations_change_one_thing_at_teleop_170_210() -> None:
+    teleop = GRIDS["teleop"]
+    changed = {"teleop-expert": {"operator": "scripted"}}
+    changed["teleop-paper-io"] = {"command": "gains", "observation": "paper"}
+    for name, settings in changed.items():
+        ablation = GRIDS[name]
+        assert ablation.delays == ("teleop-170-210",)
+        assert ablation.env == {**teleop.env, **settings}
+        expected = {**teleop.as_dict(), "name": name, "delays": ["teleop-170-210"]}
+        assert {**ablation.as_dict(), "env": None} == {**expected, "env": None}
+        assert load_grid(name) is ablation
+
+
 def test_the_teleop_grids_classical_rows_run(tmp_path: Path) -> None:
     row = next(job for job in GRIDS["teleop"].jobs(1) if job.name.startswith("pd-buffer/"))
     assert isinstance(row.config, FixedGainRunConfig)

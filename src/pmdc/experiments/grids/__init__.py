@@ -13,8 +13,10 @@ report's headings for delays and methods. A three-line grid::
     methods = ["sac", "pmdc"]
     delays = ["paper-90-130"]
 
-``paper.toml``, ``quick.toml`` and ``teleop.toml`` (issue 18's learners on the teleoperation layout)
-ship in this package: :data:`GRIDS`.
+``paper.toml``, ``quick.toml``, ``teleop.toml`` (issue 18's learners on the teleoperation layout)
+and its two ablations at ``teleop-170-210``, ``teleop-expert.toml`` (the deterministic expert)
+and ``teleop-paper-io.toml`` (the paper's action and observation), ship in this package:
+:data:`GRIDS`.
 """
 
 from __future__ import annotations
@@ -330,7 +332,7 @@ def _from_toml(data: bytes, origin: str, stem: str, folder: Path | None) -> Grid
     return Grid.from_dict(merged, f"grid file {origin!r}")
 
 
-_SHIPPED = ("paper", "quick", "teleop")
+_SHIPPED = ("paper", "quick", "teleop", "teleop-expert", "teleop-paper-io")
 
 
 def _shipped_fields(name: str) -> dict[str, Any]:
