@@ -3,8 +3,10 @@
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.grids import GRIDS
 from pmdc.experiments.report import Run
 from pmdc.experiments.report.collect import Cells
@@ -13,8 +15,10 @@ from pmdc.experiments.report.teleop import (
     against,
     best_classical,
     operator_success,
+    setpoint_errors,
     table_against_classical,
     table_goal,
+    table_setpoint,
 )
 
 GRID = dataclasses.replace(
@@ -71,3 +75,25 @@ def test_the_goal_needs_the_improvement_the_p_value_and_the_remotes_success() ->
     assert met.startswith("| teleop-90-130 | PMDC (SBSP) |") and met.endswith("| yes |")
     assert table_goal(GRID, _cells([0.05] * 5, 0.54))[-1].endswith("| no |")  # remote 6 below
     assert table_goal(GRID, _cells([0.08] * 5, 0.6))[-1].endswith("| no |")  # 20% better only
+
+
+def test_the_tracking_error_is_split_at_the_setpoint(tmp_path: Path) -> None:
+    # The operator at 0, the setpoint 1 cm ahead, the remote 2 cm past it; a settling step last.
+    setpoints = np.array([[[0.01, 0, 0], [0.01, 0, 0], [0.5, 0, 0]]])
+    remote = np.array([[[0.03, 0, 0], [0.03, 0, 0], [0.9, 0, 0]]])
+    Evaluation(
+        rewards=-np.linalg.norm(remote, axis=-1),
+        local_positions=np.zeros((1, 3, 3)),
+        remote_positions=remote,
+        setpoint_errors=np.linalg.norm(remote - setpoints, axis=-1),
+        settling=np.array([[False, False, True]]),
+        remote_success=np.array([True]),
+        operator_success=np.array([True]),
+        setpoints=setpoints,
+    ).save(tmp_path / "evaluation.npz")
+    run = Run("sac", DELAY, 0, tmp_path, "finished", summary={})
+    assert setpoint_errors(run) == pytest.approx((0.01, 0.02))
+    cells = Cells([run], seeds=1)
+    assert table_setpoint(GRID, cells)[-1] == "| PD, buffer + extrapolation | – |"
+    assert "| SAC | 10.0 / 20.0 |" in table_setpoint(GRID, cells)
+    assert setpoint_errors(Run("sac", DELAY, 0, tmp_path / "none", "finished")) is None

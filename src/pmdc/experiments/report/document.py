@@ -50,6 +50,7 @@ BLOCKS = (
     "teleop-tracking",
     "teleop-against-classical",
     "teleop-goal",
+    "teleop-setpoint",
 )
 
 
@@ -100,6 +101,7 @@ def _teleoperation_section(grid: Grid, cells: Cells) -> list[str]:
         "",
         *mark("teleop-goal", teleop.table_goal(grid, cells)),
         "",
+        *_setpoint_lines(grid, cells),
         "### Teleoperation metrics",
         "",
         "For the runs in the teleoperation layout (the operator's command on the link): tracking "
@@ -108,6 +110,24 @@ def _teleoperation_section(grid: Grid, cells: Cells) -> list[str]:
         "did its own task after the settling steps; means over the cell's runs.",
         "",
         *table,
+        "",
+    ]
+
+
+def _setpoint_lines(grid: Grid, cells: Cells) -> list[str]:
+    """Where the tracking error comes from, where the runs recorded their setpoints."""
+    table = teleop.table_setpoint(grid, cells)
+    if not table:
+        return []
+    return [
+        "Where the tracking error comes from: the setpoint the remote held against the "
+        "operator's position at the same moment (what the setpoint gets wrong: for hold the "
+        "lag, for a predicted or offset setpoint its error) / the remote against that setpoint "
+        "(what the PD leaves of following it), mm over the operator's episode, means over the "
+        "cell's runs. The tracking error is at most their sum; when the first is most of it, "
+        "the gains cannot matter much:",
+        "",
+        *mark("teleop-setpoint", table),
         "",
     ]
 

@@ -14,10 +14,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.grids import Grid, is_pd_row
 from pmdc.experiments.report.collect import Cells, Run
 from pmdc.experiments.report.statistics import improvement_probability, iqm, iqm_interval
 from pmdc.experiments.report.tables import delay_labels, markdown_table, method_label, row_methods
+from pmdc.experiments.rundir import EVALUATION
 
 #: Issue 18's goal: at least this much less tracking error than the best classical controller,
 GOAL_IMPROVEMENT = 0.30
@@ -153,3 +155,42 @@ def table_goal(grid: Grid, cells: Cells) -> list[str]:
         )
     header = ["delay", "best learned", "tracking error", "p", "remote success"]
     return markdown_table([*header, "operator success", "goal met"], rows)
+
+
+def setpoint_errors(run: Run) -> tuple[float, float] | None:
+    """Setpoint against operator, remote against setpoint (m); None where unrecorded.
+
+    Where a run's tracking error comes from, means over the operator's episode. The first is what
+    the setpoint gets wrong of where the operator is now (for hold, the lag; for a predicted
+    setpoint, the prediction's error), the second what the PD leaves of following it (the lag
+    floor); the tracking error is at most their sum.
+    """
+    path = run.directory / EVALUATION
+    evaluation = Evaluation.load(path) if path.is_file() else None
+    if evaluation is None or evaluation.setpoints is None or evaluation.settling is None:
+        return None
+    operating = ~evaluation.settling
+    ahead = np.linalg.norm(evaluation.setpoints - evaluation.local_positions, axis=-1)
+    assert evaluation.setpoint_errors is not None
+    return float(ahead[operating].mean()), float(evaluation.setpoint_errors[operating].mean())
+
+
+def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
+    """Per cell, "setpoint vs operator / remote vs setpoint" (mm), means over its runs.
+
+    Empty when no run recorded its setpoints (evaluations written before they were recorded).
+    """
+    rows, recorded = [], False
+    for method in row_methods(grid):
+        row = [method_label(grid, method)]
+        for delay in grid.delays:
+            found = [e for run in cells.get(method, delay) if (e := setpoint_errors(run))]
+            if not found:
+                row.append("–")
+                continue
+            recorded = True
+            ahead, following = 1000 * np.mean(found, axis=0)
+            seeds = f" ({len(found)}/{cells.seeds} seeds)" if len(found) < cells.seeds else ""
+            row.append(f"{ahead:.1f} / {following:.1f}{seeds}")
+        rows.append(row)
+    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows) if recorded else []
