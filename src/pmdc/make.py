@@ -13,6 +13,7 @@ from pmdc.delays import (
     augmented_view_without_ages,
     parse_delay,
 )
+from pmdc.delays.channel import constant_delay_steps
 from pmdc.delays.hindsight import HindsightTransitions
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.envs.teleop import CONTROLLERS, LocalSite
@@ -54,7 +55,7 @@ def check_method_delay(
     buffered = (
         spec.layout == "teleop" and controller in CONTROLLERS and CONTROLLERS[controller].buffers
     )
-    if spec.action_loss > 0 or (action.min_steps != action.max_steps and not buffered):
+    if constant_delay_steps(action, spec.action_loss, playout=buffered) is None:
         advice = (
             "; a playout buffer makes the forward link's delay constant: controller='buffer'"
             if spec.layout == "teleop" and spec.action_loss == 0

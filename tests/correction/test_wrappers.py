@@ -80,7 +80,7 @@ def test_a_frozen_model_neither_collects_nor_trains() -> None:
     ("channel_kwargs", "error", "message"),
     [
         ({"action_delay": (8, 10)}, ValueError, "PMDC needs a constant action delay"),
-        ({"action_delay": 8, "action_loss": 0.1}, ValueError, "every action to arrive"),
+        ({"action_delay": 8, "action_loss": 0.1}, ValueError, "with action_loss=0.1"),
     ],
 )
 def test_pmdc_refuses_channels_it_cannot_correct(

@@ -133,6 +133,20 @@ def test_milliseconds_use_the_control_period() -> None:
 
 
 @pytest.mark.parametrize(
+    ("kwargs", "constant"),
+    [
+        ({"action_delay": 3}, 3),
+        ({"action_delay": (2, 6)}, None),
+        ({"action_delay": (2, 6), "playout": True}, 6),  # the buffer holds all to the largest
+        ({"action_delay": 3, "action_loss": 0.1}, None),  # a lost action never arrives
+        ({"action_delay": (2, 6), "playout": True, "action_loss": 0.1}, None),
+    ],
+)
+def test_an_action_delay_is_constant_when_every_action_takes_as_long(kwargs, constant) -> None:  # type: ignore[no-untyped-def]
+    assert RandomDelay(CounterEnv(), **kwargs).constant_action_delay == constant
+
+
+@pytest.mark.parametrize(
     ("kwargs", "error", "message"),
     [
         ({"action_delay": -1}, ValueError, "action_delay must be >= 0 steps, got -1"),

@@ -13,7 +13,7 @@ from pmdc.correction.predictors import ABSP, SBSP, KnownPart, Model, StatePredic
 from pmdc.correction.teleop import COMMAND_SIZE, LOCAL_PART, AppliedCommands, pd_input_features
 from pmdc.delays import RandomDelay
 from pmdc.delays.views import channel_of, initial_action_of
-from pmdc.envs.teleop import LocalSite
+from pmdc.envs.teleop import LocalSite, local_site_of
 from pmdc.learning.dynamics import DynamicsConfig, EnsembleDynamics
 
 PREDICTORS: dict[str, type[StatePredictor]] = {"sbsp": SBSP, "absp": ABSP}
@@ -130,15 +130,12 @@ class PredictiveDelayCorrection(
                 f"{type(env).__name__}"
             )
         channel = channel_of(env)
-        delay = channel.action_delay
-        if delay.min_steps != delay.max_steps and not channel.playout:
+        alpha = channel.constant_action_delay
+        if alpha is None:
             raise ValueError(
-                f"PMDC needs a constant action delay, got {delay!r}; in the teleop layout a "
-                "playout buffer makes it so (controller='buffer')"
-            )
-        if channel.action_loss > 0:
-            raise ValueError(
-                f"PMDC needs every action to arrive, got action_loss={channel.action_loss}"
+                f"PMDC needs a constant action delay with every action arriving, got "
+                f"{channel.action_delay!r} with action_loss={channel.action_loss}; in the teleop "
+                "layout a playout buffer makes a random delay constant (controller='buffer')"
             )
         if predictor not in PREDICTORS:
             raise ValueError(f"predictor must be one of {list(PREDICTORS)}, got {predictor!r}")
@@ -150,8 +147,8 @@ class PredictiveDelayCorrection(
             action_space, gym.spaces.Box
         ):
             raise TypeError("PMDC needs Box observation and action spaces")
-        self.site = env if isinstance(env, LocalSite) else None
-        self.alpha = delay.max_steps
+        self.site = local_site_of(env)
+        self.alpha = alpha
         state_dim = self.state_dim = state_space.shape[0]
         self._commands = (
             None if self.site is None else AppliedCommands(self.site.system, steps_ahead=self.alpha)

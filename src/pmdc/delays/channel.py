@@ -77,6 +77,17 @@ def _fresh(value: Any) -> Any:
     return value
 
 
+def constant_delay_steps(delay: DelayDistribution, loss: float, playout: bool) -> int | None:
+    """The steps every packet of a link takes, if all take the same; else ``None``.
+
+    They do when none is lost, and the delay has one value or a playout buffer (``playout``)
+    holds every packet to its largest.
+    """
+    if loss > 0 or (delay.min_steps != delay.max_steps and not playout):
+        return None
+    return delay.max_steps
+
+
 def _check_loss(name: str, value: float) -> float:
     if not 0.0 <= value < 1.0:
         raise ValueError(f"{name} must be a probability in [0, 1), got {value!r}")
@@ -207,6 +218,15 @@ class RandomDelay(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
     def max_total_delay(self) -> int:
         """The longest round trip: the A-SAC view carries this many actions."""
         return self.action_delay.max_steps + self.observation_delay.max_steps
+
+    @property
+    def constant_action_delay(self) -> int | None:
+        """The steps every action takes to arrive, if all take the same; else ``None``.
+
+        :func:`constant_delay_steps` of the action link: what PMDC's ``alpha`` and BPQL's
+        pairing of an action with the state it meets need.
+        """
+        return constant_delay_steps(self.action_delay, self.action_loss, self.playout)
 
     @property
     def stochastic_range(self) -> int:

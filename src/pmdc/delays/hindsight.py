@@ -33,7 +33,7 @@ import numpy as np
 
 from pmdc.delays.views import channel_of
 from pmdc.envs.base import LocalRemoteEnv
-from pmdc.envs.teleop import LocalSite
+from pmdc.envs.teleop import local_site_of
 
 #: One revealed transition: actor observation, action, reward, next actor observation, critic
 #: observation, next critic observation.
@@ -61,20 +61,20 @@ class HindsightTransitions(
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
         channel = self.channel = channel_of(env)
-        delay = channel.action_delay
-        if (delay.min_steps != delay.max_steps and not channel.playout) or channel.action_loss:
+        alpha = channel.constant_action_delay
+        if alpha is None:
             raise ValueError(
                 "HindsightTransitions needs a constant, lossless action delay (or a playout "
-                f"buffer), got {delay!r} with action_loss={channel.action_loss}"
+                f"buffer), got {channel.action_delay!r} with action_loss={channel.action_loss}"
             )
-        self.alpha = delay.max_steps
+        self.alpha = alpha
         system = channel.unwrapped
         if not isinstance(system, LocalRemoteEnv):
             raise TypeError(
                 f"HindsightTransitions needs a local-remote system, got {type(system).__name__}"
             )
         self.system: LocalRemoteEnv = system
-        self.teleop = _has_local_site(env)
+        self.teleop = local_site_of(env) is not None
         state_space = channel.observation_space
         assert isinstance(state_space, gym.spaces.Box)
         self.critic_dim = state_space.shape[0] + (3 if self.teleop else 0)
@@ -133,11 +133,3 @@ class HindsightTransitions(
         if not self.teleop:
             return self._states[time]
         return np.concatenate([self._states[time], self._sent_from[step]])
-
-
-def _has_local_site(env: gym.Env[Any, Any]) -> bool:
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, LocalSite):
-            return True
-        env = env.env
-    return False

@@ -177,9 +177,7 @@ def augmented_view(env: gym.Env[Any, Any]) -> DelayAgeObservation:
     """
     channel = channel_of(env)
     actions = augmented_view_without_ages(env)
-    delay = channel.action_delay
-    random_action_delay = delay.min_steps != delay.max_steps and not channel.playout
-    return DelayAgeObservation(actions, action_age=random_action_delay or channel.action_loss > 0)
+    return DelayAgeObservation(actions, action_age=channel.constant_action_delay is None)
 
 
 def augmented_view_without_ages(env: gym.Env[Any, Any]) -> ActionHistoryObservation:

@@ -226,3 +226,12 @@ class LocalSite(
         observation[self._local_start :] = local
         self._position = local[:3].tolist()
         return observation
+
+
+def local_site_of(env: gym.Env[Any, Any]) -> LocalSite | None:
+    """The teleop layout's local site at or under ``env``; ``None`` in the paper's layout."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, LocalSite):
+            return env
+        env = env.env
+    return None
