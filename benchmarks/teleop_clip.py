@@ -17,10 +17,9 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw
 
 import pmdc
-from pmdc.experiments.video import episode_frames, write_video
+from pmdc.experiments.video import episode_frames, labelled, write_stacked
 
 SEED = 10_000
 CONTROLLERS = (("hold", 50.0, 0.0), ("buffer", 55.0, 0.0))
@@ -40,15 +39,9 @@ def frames_of(controller: str, kp: float, kd: float) -> tuple[list[np.ndarray], 
         frames, steps = episode_frames(env, lambda _: action, SEED)
     finally:
         env.close()
-    label = f"{controller} (Kp {kp:g}, Kd {kd:g})"
-    labelled = []
-    for frame in frames:
-        image = Image.fromarray(frame)
-        ImageDraw.Draw(image).text((6, 4), label, fill=(0, 0, 0))
-        labelled.append(np.asarray(image))
     errors = [step["tracking_error"] for step in steps if not step["settling"]]
     figures = {"tracking_mm": 1000 * float(np.mean(errors)), "remote": steps[-1]["remote_success"]}
-    return labelled, figures
+    return labelled(frames, f"{controller} (Kp {kp:g}, Kd {kd:g})"), figures
 
 
 def main() -> None:
@@ -63,9 +56,7 @@ def main() -> None:
             f"{controller}: tracking error {figures['tracking_mm']:.1f} mm over the operator's "
             f"episode, remote success {bool(figures['remote'])}"
         )
-    stacked = [np.concatenate(pair, axis=0) for pair in zip(*clips, strict=True)]
-    write_video(stacked, args.out, fps=25)
-    write_video([frame[::2, ::2] for frame in stacked[::2]], args.out.with_suffix(".gif"), 12.5)
+    write_stacked(clips, args.out, fps=25)
 
 
 if __name__ == "__main__":

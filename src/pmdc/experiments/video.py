@@ -92,3 +92,27 @@ def record_episode(
     frames, _ = episode_frames(env, policy, seed)
     write_video(frames, path, env.unwrapped.metadata["render_fps"])
     return len(frames)
+
+
+def labelled(frames: list[np.ndarray], text: str) -> list[np.ndarray]:
+    """``frames`` with ``text`` written in their top left corner (Pillow)."""
+    from PIL import Image, ImageDraw
+
+    out = []
+    for frame in frames:
+        image = Image.fromarray(frame)
+        ImageDraw.Draw(image).text((6, 4), text, fill=(0, 0, 0))
+        out.append(np.asarray(image))
+    return out
+
+
+def write_stacked(clips: list[list[np.ndarray]], path: str | os.PathLike[str], fps: float) -> None:
+    """Stack equally long clips top to bottom into the ``.mp4`` at ``path``, and a GIF beside it.
+
+    The GIF has half the size and half the frame rate: small enough for a README to show inline.
+    """
+    stacked = [np.concatenate(frames, axis=0) for frames in zip(*clips, strict=True)]
+    write_video(stacked, path, fps)
+    write_video(
+        [frame[::2, ::2] for frame in stacked[::2]], Path(path).with_suffix(".gif"), fps / 2
+    )

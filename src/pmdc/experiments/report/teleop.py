@@ -39,11 +39,20 @@ def tracking_by_seed(runs: Sequence[Run]) -> dict[int, float]:
 
 
 def best_classical(grid: Grid, cells: Cells, delay: str) -> str | None:
-    """The classical row with the lowest interquartile tracking error at ``delay``; None if none."""
+    """The classical row with the lowest interquartile tracking error at ``delay``, or None."""
+    return _lowest([row for row, _ in grid.pd_rows], cells, delay)
+
+
+def best_learned(grid: Grid, cells: Cells, delay: str) -> str | None:
+    """The learned method with the lowest interquartile tracking error at ``delay``, or None."""
+    return _lowest(grid.methods, cells, delay)
+
+
+def _lowest(methods: Sequence[str], cells: Cells, delay: str) -> str | None:
     scores = {
-        row: iqm(list(errors.values()))
-        for row, _ in grid.pd_rows
-        if (errors := tracking_by_seed(cells.get(row, delay)))
+        method: iqm(list(errors.values()))
+        for method in methods
+        if (errors := tracking_by_seed(cells.get(method, delay)))
     }
     return min(scores, key=scores.__getitem__) if scores else None
 
@@ -124,17 +133,14 @@ def table_goal(grid: Grid, cells: Cells) -> list[str]:
     """Per delay, the learned method that tracks best, and whether it meets issue 18's goal."""
     rows = []
     for delay, label in zip(grid.delays, delay_labels(grid, grid.delays), strict=True):
-        classical = best_classical(grid, cells, delay)
-        learned = {
-            method: errors
-            for method in grid.methods
-            if (errors := tracking_by_seed(cells.get(method, delay)))
-        }
-        if classical is None or not learned:
+        classical, method = best_classical(grid, cells, delay), best_learned(grid, cells, delay)
+        if classical is None or method is None:
             rows.append([label, *["–"] * 6])
             continue
-        method = min(learned, key=lambda m: iqm(list(learned[m].values())))
-        change, _, p_value = against(learned[method], tracking_by_seed(cells.get(classical, delay)))
+        change, _, p_value = against(
+            tracking_by_seed(cells.get(method, delay)),
+            tracking_by_seed(cells.get(classical, delay)),
+        )
         remote, operator = remote_success(cells.get(method, delay)), operator_success(cells, delay)
         met = (
             change <= -GOAL_IMPROVEMENT
