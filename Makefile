@@ -22,17 +22,21 @@ install: $(STAMP)
 demo: install
 	$(BIN)/pmdc reproduce --grid quick --out runs/quick
 
-# The paper grid runs in the background, across sessions if need be:
+# A grid runs in the background, across sessions if need be:
 #   .venv/bin/pmdc reproduce --grid paper --out runs/paper --workers 2 --no-report
 # `make results` copies its small files (no checkpoints or TensorBoard files) into results/paper
 # and reports them there, then copies the report's tables into the README's results section.
+# `make results SWEEP=teleop` (or teleop-expert, teleop-paper-io) publishes runs/teleop the same
+# way into results/teleop, whose REPORT.md the README links to (its tables are not copied: the
+# README's blocks are the paper grid's).
+SWEEP ?= paper
 results: install
-	test -f runs/paper/sweep.json || { echo "make results: no sweep in runs/paper" >&2; exit 1; }
-	rm -rf results/paper.tmp && mkdir -p results/paper.tmp
-	tar -C runs/paper --exclude=checkpoints --exclude=tensorboard --exclude=.lock \
-		--exclude='*.tmp' --exclude=REPORT.md --exclude='*.png' -cf - . | tar -C results/paper.tmp -xf -
-	rm -rf results/paper && mv results/paper.tmp results/paper
-	$(BIN)/pmdc report results/paper --update README.md
+	test -f runs/$(SWEEP)/sweep.json || { echo "make results: no sweep in runs/$(SWEEP)" >&2; exit 1; }
+	rm -rf results/$(SWEEP).tmp && mkdir -p results/$(SWEEP).tmp
+	tar -C runs/$(SWEEP) --exclude=checkpoints --exclude=tensorboard --exclude=.lock \
+		--exclude='*.tmp' --exclude=REPORT.md --exclude='*.png' -cf - . | tar -C results/$(SWEEP).tmp -xf -
+	rm -rf results/$(SWEEP) && mv results/$(SWEEP).tmp results/$(SWEEP)
+	$(BIN)/pmdc report results/$(SWEEP) $(if $(filter paper,$(SWEEP)),--update README.md)
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks
