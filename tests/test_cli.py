@@ -4,6 +4,7 @@ from pathlib import Path
 import pytest
 
 from pmdc.cli import main
+from pmdc.experiments.grids import GRIDS
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
@@ -108,7 +109,7 @@ def test_reproduce_and_report_refuse_bad_input_in_one_line(
     assert main(["reproduce", "--grid", "quick", "--out", ""]) == 2
     assert "out must name a directory, got ''" in capsys.readouterr().err
     assert main(["reproduce", "--grid", "huge", "--out", str(tmp_path)]) == 2
-    expected = "grid must be one of ['paper', 'quick', 'teleop'] or a .toml grid file"
+    expected = f"grid must be one of {list(GRIDS)} or a .toml grid file"
     assert expected in capsys.readouterr().err
 
 

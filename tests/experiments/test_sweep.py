@@ -92,7 +92,8 @@ def test_the_quick_grid_machinery_gives_a_complete_report(finished_sweep: Path) 
         assert f"| {label} | -0.0" in report
     assert "ratio PMDC (SBSP) / SAC" in report
     assert "**38 of 38 runs finished** (seeds 0, 1 complete)" in report
-    assert tuple(blocks(report, "REPORT.md")) == BLOCKS  # what --update can copy
+    paper_layout = tuple(name for name in BLOCKS if not name.startswith("teleop-"))
+    assert tuple(blocks(report, "REPORT.md")) == paper_layout  # what --update can copy
     assert "| PMDC (SBSP) > A-SAC | " in report and "(p = " in report and "; same seed " in report
     failed = report.split("<!-- pmdc:failed-episodes -->")[1].split("<!-- /pmdc:")[0]
     assert "| PMDC (SBSP) | " in failed and "(peak variance " in failed and "| SAC | " in failed
@@ -318,3 +319,12 @@ def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
     assert rows[0] == "| method | teleop-90-130 |" and len(rows) == 4  # header, SAC, 2 PD rows
     assert rows[3].startswith("| PD, buffer + extrapolation |")
     assert all(re.fullmatch(r"\| .+ \| \d+\.\d / \d+\.\d, \d+% \|", row) for row in rows[1:])
+    teleop = [name for name in blocks(report, "REPORT.md") if name.startswith("teleop-")]
+    assert teleop == [
+        "teleop-tracking",
+        "teleop-against-classical",
+        "teleop-goal",
+        "teleop-setpoint",
+    ]
+    goal = report[report.index("<!-- pmdc:teleop-goal -->") :].splitlines()[3]
+    assert goal.startswith("| teleop-90-130 | SAC |") and goal.endswith("| no |")
