@@ -13,6 +13,7 @@ from pmdc.experiments.report import (
     rewards_by_seed,
     same_seed_wins,
 )
+from pmdc.experiments.report.statistics import iqm
 
 
 def _run(seed: int, mean: float, std: float) -> Run:
@@ -39,6 +40,15 @@ def test_the_interquartile_mean_and_its_interval() -> None:
     assert iqm == pytest.approx(3.0) and high <= 100.0
     assert iqm_interval([5.0, 5.0, 5.0]) == pytest.approx((5.0, 5.0, 5.0))
     assert iqm_interval([1.0, 2.0, 3.0, 4.0]) == iqm_interval([1.0, 2.0, 3.0, 4.0])  # seeded
+
+
+def test_the_interquartile_mean_is_rliables_bit_for_bit() -> None:
+    from rliable import metrics
+
+    rng = np.random.default_rng(0)
+    for size in (1, 2, 3, 4, 5, 7, 10, 50):
+        scores = rng.normal(size=size)
+        assert iqm(scores) == float(metrics.aggregate_iqm(scores))
 
 
 def test_the_probability_of_improvement_and_the_exact_p_value() -> None:

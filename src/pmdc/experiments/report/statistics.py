@@ -37,16 +37,22 @@ def pooled_reward(runs: Sequence[Run], statistic: str = "evaluation") -> tuple[f
     return float(means.mean()), float(np.sqrt(np.mean(stds**2) + means.var()))
 
 
-def iqm(scores: Sequence[float]) -> float:
-    """Interquartile mean: the mean of the middle half of ``scores`` (rliable's aggregate_iqm)."""
-    from scipy import stats
+def iqm(scores: Sequence[float] | np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle half of ``scores`` (rliable's aggregate_iqm).
 
-    return float(stats.trim_mean(np.asarray(scores, dtype=np.float64), 0.25, axis=None))
+    The same arithmetic as the ``scipy.stats.trim_mean(scores, 0.25, axis=None)`` rliable calls
+    (a partition, then the mean of the middle), without its argument handling, which costs about
+    a millisecond a call: the bootstrap calls it 2,000 times per interval.
+    """
+    values = np.asarray(scores, dtype=np.float64).ravel()
+    low = int(0.25 * values.size)
+    high = values.size - low
+    return float(np.mean(np.partition(values, (low, high - 1))[low:high]))
 
 
 def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, float]:
     """Interquartile mean of ``scores`` (one per seed) and its 95% bootstrap interval."""
-    from rliable import library, metrics
+    from rliable import library
 
     # rliable's stratified bootstrap draws from NumPy's global generator, whatever random_state
     # says: seed it here, and put it back, so a report is the same every time it is written.
@@ -56,7 +62,7 @@ def iqm_interval(scores: Sequence[float], seed: int = 0) -> tuple[float, float, 
         warnings.simplefilter("ignore", FutureWarning)
         point, interval = library.get_interval_estimates(
             {"scores": np.asarray(scores, dtype=np.float64)[:, None]},
-            lambda x: np.array([metrics.aggregate_iqm(x)]),
+            lambda x: np.array([iqm(x)]),
             reps=2_000,
             random_state=np.random.RandomState(seed),
         )
