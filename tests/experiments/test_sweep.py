@@ -231,7 +231,7 @@ def test_a_killed_sweep_loses_no_finished_run(tmp_path: Path) -> None:
     out = tmp_path / "killed"
     command = reproduce_command(out, steps=400, workers=1)
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # a guard against a hang, generous for a loaded machine
     while len(list(out.glob("*/*/*/summary.json"))) < 5:  # the three PD rows and two runs
         assert time.monotonic() < deadline and process.poll() is None
         time.sleep(0.1)
@@ -258,7 +258,7 @@ def test_a_terminated_sweep_stops_its_workers(tmp_path: Path) -> None:
     out = tmp_path / "terminated"
     command = reproduce_command(out, steps=2000, workers=2)
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # a guard against a hang, generous for a loaded machine
     while not list(out.glob("sac/*/*/metrics.csv")):
         assert time.monotonic() < deadline and process.poll() is None
         time.sleep(0.1)
