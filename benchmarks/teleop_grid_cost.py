@@ -9,7 +9,8 @@ the wall time per seed-step of the learning phase (a run to ``--steps`` less one
 printed last is every learned run of the grid at those costs: seed-steps, core-hours, and hours
 on this machine's two cores, one pack per core. It is an upper bound: it prices every step as a
 learning step, where each run's first 20,000 steps act at random and train nothing. The
-classical rows are left out (minutes in all).
+classical rows are left out: each tunes 48 gain pairs on 5 episodes, 3.5-5.5 min of one core,
+about 6 core-hours for the grid's 80 (measured in the grid's own run).
 
     python benchmarks/teleop_grid_cost.py [--steps 700] [--learning-starts 200]
 """
