@@ -10,7 +10,7 @@ yellow sphere at the remote's setpoint), writes an MP4 and a GIF at half size be
 prints each one's tracking error on the episode, the classical controller's last.
 
     python benchmarks/teleop_grid_clip.py --sweep runs/teleop --delay teleop-90-130 \\
-        --out results/teleop/clip-90-130.mp4
+        --out results/teleop-clips/clip-90-130.mp4
 """
 
 from __future__ import annotations

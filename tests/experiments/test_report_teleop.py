@@ -14,6 +14,7 @@ from pmdc.experiments.report.statistics import iqm
 from pmdc.experiments.report.teleop import (
     against,
     best_classical,
+    best_learned,
     operator_success,
     setpoint_errors,
     table_against_classical,
@@ -40,11 +41,16 @@ def _cell(method: str, errors: list[float], remote: float = 0.5, **extra: float)
     ]
 
 
-def _cells(pmdc_errors: list[float], pmdc_remote: float) -> Cells:
+def _cells(
+    pmdc_errors: list[float],
+    pmdc_remote: float,
+    sac_errors: tuple[float, ...] = (0.20,) * 5,
+    operator: float = 0.6,
+) -> Cells:
     runs = [
         *_cell("pd", [0.10, 0.11, 0.12, 0.13, 0.14]),
         *_cell("pd-extrapolation", [0.08, 0.09, 0.10, 0.11, 0.30]),  # best by IQM, not by mean
-        *_cell("sac", [0.20] * 5, eval_operator_success=0.6),
+        *_cell("sac", list(sac_errors), remote=operator, eval_operator_success=operator),
         *_cell("pmdc", pmdc_errors, remote=pmdc_remote),
     ]
     return Cells(runs, seeds=5)
@@ -72,9 +78,25 @@ def test_a_method_half_the_error_on_every_seed_is_scored_so() -> None:
 def test_the_goal_needs_the_improvement_the_p_value_and_the_remotes_success() -> None:
     assert operator_success(_cells([0.05] * 5, 0.6), DELAY) == pytest.approx(0.6)
     met = table_goal(GRID, _cells([0.05, 0.05, 0.05, 0.05, 0.06], 0.56))[-1]
-    assert met.startswith("| teleop-90-130 | PMDC (SBSP) |") and met.endswith("| yes |")
-    assert table_goal(GRID, _cells([0.05] * 5, 0.54))[-1].endswith("| no |")  # remote 6 below
-    assert table_goal(GRID, _cells([0.08] * 5, 0.6))[-1].endswith("| no |")  # 20% better only
+    assert met.startswith("| teleop-90-130 | PMDC (SBSP) |") and met.endswith("| PMDC (SBSP) |")
+    assert table_goal(GRID, _cells([0.05] * 5, 0.54))[-1].endswith("| none |")  # remote 6 below
+    assert table_goal(GRID, _cells([0.08] * 5, 0.6))[-1].endswith("| none |")  # 20% better only
+    # Exactly 5 points below is within the goal, whatever the floating point makes of 0.88 - 0.83.
+    edge = _cells([0.05] * 5, 0.83, operator=0.88)
+    assert table_goal(GRID, edge)[-1].endswith("| PMDC (SBSP) |")
+
+
+def test_every_learned_method_is_checked_against_the_goal_not_only_the_best() -> None:
+    # PMDC tracks best but its remote fails its task; SAC, a little behind, meets the goal.
+    cells = _cells([0.04] * 5, 0.0, sac_errors=(0.05,) * 5)
+    row = table_goal(GRID, cells)[-1]
+    assert row.startswith("| teleop-90-130 | PMDC (SBSP) |") and row.endswith("| SAC |")
+
+
+def test_a_diverged_run_is_not_trimmed_away() -> None:
+    assert np.isnan(iqm([0.1, 0.1, 0.1, 0.1, float("nan")]))
+    cells = _cells([0.01, 0.01, 0.01, 0.01, float("nan")], 0.6)
+    assert best_learned(GRID, cells, DELAY) == "sac"  # not the method with a diverged run
 
 
 def test_the_tracking_error_is_split_at_the_setpoint(tmp_path: Path) -> None:

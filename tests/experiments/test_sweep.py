@@ -314,7 +314,7 @@ def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
     assert {outcome.status for outcome in outcomes} == {"done"}
     assert (tmp_path / "pd-buffer-extrapolation" / "teleop-90-130" / "seed-0").is_dir()
     report = write_report(tmp_path).read_text()
-    section = report[report.index("## Teleoperation metrics") :].split("\n## ")[0]
+    section = report[report.index("### Teleoperation metrics") :].split("\n## ")[0]
     rows = [line for line in section.splitlines() if line.startswith("| ")]
     assert rows[0] == "| method | teleop-90-130 |" and len(rows) == 4  # header, SAC, 2 PD rows
     assert rows[3].startswith("| PD, buffer + extrapolation |")
@@ -327,4 +327,4 @@ def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
         "teleop-setpoint",
     ]
     goal = report[report.index("<!-- pmdc:teleop-goal -->") :].splitlines()[3]
-    assert goal.startswith("| teleop-90-130 | SAC |") and goal.endswith("| no |")
+    assert goal.startswith("| teleop-90-130 | SAC |") and goal.endswith("| none |")

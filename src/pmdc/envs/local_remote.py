@@ -40,12 +40,16 @@ def _fetch_push_class() -> Any:
         def _initialize_simulation(self) -> None:  # the model loads here, before any step
             super()._initialize_simulation()
             model = self.model
-            self._grip, self._object = (
-                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
-                for name in ("robot0:grip", "object0")
-            )
+
+            def index(kind: Any, name: str) -> int:
+                found = int(mujoco.mj_name2id(model, kind, name))
+                assert found != -1, f"FetchPush's model has no {name!r}"  # as the library asserts
+                return found
+
+            site = mujoco.mjtObj.mjOBJ_SITE
+            self._grip, self._object = index(site, "robot0:grip"), index(site, "object0")
             robot = [name for name in self._model_names.joint_names if name.startswith("robot")]
-            fingers = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot[-2:]]
+            fingers = [index(mujoco.mjtObj.mjOBJ_JOINT, name) for name in robot[-2:]]
             self._finger_qpos = model.jnt_qposadr[fingers]
             self._finger_qvel = model.jnt_dofadr[fingers]
 

@@ -97,7 +97,9 @@ def _teleoperation_section(grid: Grid, cells: Cells) -> list[str]:
         f"{teleop.GOAL_IMPROVEMENT:.0%} better than the best classical controller, with p < "
         f"{teleop.GOAL_P_VALUE:g}, and the remote's task success is at most "
         f"{100 * teleop.GOAL_SUCCESS_GAP:.0f} points below the operator's (both over the "
-        "evaluation episodes). The learned method that tracks best at each delay:",
+        "evaluation episodes), each method tested on its own (no correction for the number of "
+        "methods: with 5 seeds against 5 the smallest p is 0.008). The learned method that "
+        "tracks best at each delay, and every learned method that meets the goal there:",
         "",
         *mark("teleop-goal", teleop.table_goal(grid, cells)),
         "",

@@ -45,6 +45,8 @@ def iqm(scores: Sequence[float] | np.ndarray) -> float:
     a millisecond a call: the bootstrap calls it 2,000 times per interval.
     """
     values = np.asarray(scores, dtype=np.float64).ravel()
+    if np.isnan(values).any():
+        return float("nan")  # as scipy's: a diverged run is not trimmed away
     low = int(0.25 * values.size)
     high = values.size - low
     return float(np.mean(np.partition(values, (low, high - 1))[low:high]))

@@ -54,20 +54,21 @@ def _lowest(methods: Sequence[str], cells: Cells, delay: str) -> str | None:
         for method in methods
         if (errors := tracking_by_seed(cells.get(method, delay)))
     }
-    return min(scores, key=scores.__getitem__) if scores else None
+    finite = {method: score for method, score in scores.items() if np.isfinite(score)}
+    return min(finite, key=finite.__getitem__) if finite else None
 
 
-def operator_success(cells: Cells, delay: str) -> float | None:
-    """The operator's success over the evaluation episodes at ``delay``, mean over seeds.
+def operator_success(cells: Cells, delay: str, seeds: set[int] | None = None) -> float | None:
+    """The operator's success over the evaluation episodes at ``delay``, mean over ``seeds``.
 
     The operator's arm does not feel the remote, so every run of a seed has the same operator
-    episodes: each seed counts once, from any run that recorded it.
+    episodes: each seed counts once, from any run that recorded it. ``seeds``: all by default.
     """
     by_seed: dict[int, float] = {}
     for (_, cell_delay), runs in cells.finished.items():
         if cell_delay == delay:
             for run in runs:
-                if "eval_operator_success" in run.summary:
+                if "eval_operator_success" in run.summary and (seeds is None or run.seed in seeds):
                     by_seed[run.seed] = float(run.summary["eval_operator_success"])
     return float(np.mean(list(by_seed.values()))) if by_seed else None
 
@@ -129,38 +130,53 @@ def table_against_classical(grid: Grid, cells: Cells) -> list[str]:
     return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
 
 
+def meets_goal(grid: Grid, cells: Cells, method: str, delay: str) -> bool:
+    """Whether ``method`` meets issue 18's goal at ``delay`` against the best classical controller.
+
+    Its interquartile tracking error at least ``GOAL_IMPROVEMENT`` lower, at p < ``GOAL_P_VALUE``
+    (uncorrected for the number of methods: 5 seeds against 5 cannot go below 0.008), and its
+    remote's success at most ``GOAL_SUCCESS_GAP`` below the operator's on the same seeds.
+    """
+    classical = best_classical(grid, cells, delay)
+    learned = tracking_by_seed(cells.get(method, delay))
+    if classical is None or not learned:
+        return False
+    change, _, p_value = against(learned, tracking_by_seed(cells.get(classical, delay)))
+    operator = operator_success(cells, delay, seeds=set(learned))
+    remote = remote_success(cells.get(method, delay))
+    return (
+        change <= -GOAL_IMPROVEMENT
+        and p_value < GOAL_P_VALUE
+        and operator is not None
+        and remote >= operator - GOAL_SUCCESS_GAP - 1e-9  # success rates are sums of 1/n
+    )
+
+
 def table_goal(grid: Grid, cells: Cells) -> list[str]:
-    """Per delay, the learned method that tracks best, and whether it meets issue 18's goal."""
+    """Per delay, the learned method that tracks best, and which learned methods meet the goal."""
     rows = []
     for delay, label in zip(grid.delays, delay_labels(grid, grid.delays), strict=True):
         classical, method = best_classical(grid, cells, delay), best_learned(grid, cells, delay)
         if classical is None or method is None:
             rows.append([label, *["–"] * 6])
             continue
-        change, _, p_value = against(
-            tracking_by_seed(cells.get(method, delay)),
-            tracking_by_seed(cells.get(classical, delay)),
-        )
-        remote, operator = remote_success(cells.get(method, delay)), operator_success(cells, delay)
-        met = (
-            change <= -GOAL_IMPROVEMENT
-            and p_value < GOAL_P_VALUE
-            and operator is not None
-            and remote >= operator - GOAL_SUCCESS_GAP
-        )
+        learned = tracking_by_seed(cells.get(method, delay))
+        change, _, p_value = against(learned, tracking_by_seed(cells.get(classical, delay)))
+        operator = operator_success(cells, delay, seeds=set(learned))
+        meeting = [m for m in grid.methods if meets_goal(grid, cells, m, delay)]
         rows.append(
             [
                 label,
                 method_label(grid, method) + cells.count(method, delay),
                 f"{change:+.0%} against {method_label(grid, classical)}",
                 f"{p_value:.2g}",
-                f"{remote:.0%}",
+                f"{remote_success(cells.get(method, delay)):.0%}",
                 "–" if operator is None else f"{operator:.0%}",
-                "yes" if met else "no",
+                ", ".join(method_label(grid, m) for m in meeting) or "none",
             ]
         )
     header = ["delay", "best learned", "tracking error", "p", "remote success"]
-    return markdown_table([*header, "operator success", "goal met"], rows)
+    return markdown_table([*header, "operator success", "methods meeting the goal"], rows)
 
 
 def setpoint_errors(run: Run) -> tuple[float, float] | None:
