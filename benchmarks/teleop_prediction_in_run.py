@@ -8,8 +8,8 @@ position now, ``x_L(k)``, which the packet carries (hold's and the playout buffe
 they apply it from the landing step on, so in their evaluations the setpoint lags the state one
 step more). Both are compared with where the operator really is at ``k + alpha``, over the
 steps whose landing falls within the operator's episode; so is the predicted remote position
-with the remote's true one then. Prints the median and mean of each error in millimetres and, last, the
-ratio of the predicted operator's mean error to holding's (below 1: the prediction helps).
+with the remote's true one then. Prints the median and mean of each error in millimetres and,
+last, the ratio of the predicted operator's mean error to holding's (below 1: it helps).
 
     python benchmarks/teleop_prediction_in_run.py runs/teleop/pmdc/teleop-90-130/seed-0
 """
