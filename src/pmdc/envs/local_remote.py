@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import os
 from typing import Any
@@ -18,6 +19,7 @@ GRIP_POSITION = slice(0, 3)
 GRIP_VELOCITY_PER_STEP = slice(20, 23)  # metres per control period (velocity times dt)
 
 
+@functools.cache
 def _fetch_push_class() -> Any:
     """Import FetchPush lazily, so that ``pmdc`` and the point-mass twin work without MuJoCo."""
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering

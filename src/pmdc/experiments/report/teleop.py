@@ -11,6 +11,7 @@ tracks better than one of the controller's, and the exact Mann-Whitney p-value (
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -130,25 +131,45 @@ def table_against_classical(grid: Grid, cells: Cells) -> list[str]:
     return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
 
 
-def meets_goal(grid: Grid, cells: Cells, method: str, delay: str) -> bool:
-    """Whether ``method`` meets issue 18's goal at ``delay`` against the best classical controller.
+@dataclass(frozen=True)
+class GoalFigures:
+    """A learned method's figures against the best classical controller at one delay."""
 
-    Its interquartile tracking error at least ``GOAL_IMPROVEMENT`` lower, at p < ``GOAL_P_VALUE``
-    (uncorrected for the number of methods: 5 seeds against 5 cannot go below 0.008), and its
-    remote's success at most ``GOAL_SUCCESS_GAP`` below the operator's on the same seeds.
-    """
+    classical: str
+    change: float  # of the interquartile tracking error
+    p_value: float
+    remote: float  # the remote's task success
+    operator: float | None  # the operator's, on the method's seeds
+
+    @property
+    def met(self) -> bool:
+        """Whether issue 18's goal is met.
+
+        ``GOAL_IMPROVEMENT`` less error at p < ``GOAL_P_VALUE`` (uncorrected for the number of
+        methods: 5 seeds against 5 cannot go below 0.008), and the remote's success at most
+        ``GOAL_SUCCESS_GAP`` below the operator's.
+        """
+        return (
+            self.change <= -GOAL_IMPROVEMENT
+            and self.p_value < GOAL_P_VALUE
+            and self.operator is not None
+            and self.remote >= self.operator - GOAL_SUCCESS_GAP - 1e-9  # rates are sums of 1/n
+        )
+
+
+def goal_figures(grid: Grid, cells: Cells, method: str, delay: str) -> GoalFigures | None:
+    """``method``'s :class:`GoalFigures` at ``delay``; None without its runs or a classical row."""
     classical = best_classical(grid, cells, delay)
     learned = tracking_by_seed(cells.get(method, delay))
     if classical is None or not learned:
-        return False
+        return None
     change, _, p_value = against(learned, tracking_by_seed(cells.get(classical, delay)))
-    operator = operator_success(cells, delay, seeds=set(learned))
-    remote = remote_success(cells.get(method, delay))
-    return (
-        change <= -GOAL_IMPROVEMENT
-        and p_value < GOAL_P_VALUE
-        and operator is not None
-        and remote >= operator - GOAL_SUCCESS_GAP - 1e-9  # success rates are sums of 1/n
+    return GoalFigures(
+        classical=classical,
+        change=change,
+        p_value=p_value,
+        remote=remote_success(cells.get(method, delay)),
+        operator=operator_success(cells, delay, seeds=set(learned)),
     )
 
 
@@ -156,22 +177,20 @@ def table_goal(grid: Grid, cells: Cells) -> list[str]:
     """Per delay, the learned method that tracks best, and which learned methods meet the goal."""
     rows = []
     for delay, label in zip(grid.delays, delay_labels(grid, grid.delays), strict=True):
-        classical, method = best_classical(grid, cells, delay), best_learned(grid, cells, delay)
-        if classical is None or method is None:
+        method = best_learned(grid, cells, delay)
+        best = None if method is None else goal_figures(grid, cells, method, delay)
+        if method is None or best is None:
             rows.append([label, *["–"] * 6])
             continue
-        learned = tracking_by_seed(cells.get(method, delay))
-        change, _, p_value = against(learned, tracking_by_seed(cells.get(classical, delay)))
-        operator = operator_success(cells, delay, seeds=set(learned))
-        meeting = [m for m in grid.methods if meets_goal(grid, cells, m, delay)]
+        meeting = [m for m in grid.methods if (f := goal_figures(grid, cells, m, delay)) and f.met]
         rows.append(
             [
                 label,
                 method_label(grid, method) + cells.count(method, delay),
-                f"{change:+.0%} against {method_label(grid, classical)}",
-                f"{p_value:.2g}",
-                f"{remote_success(cells.get(method, delay)):.0%}",
-                "–" if operator is None else f"{operator:.0%}",
+                f"{best.change:+.0%} against {method_label(grid, best.classical)}",
+                f"{best.p_value:.2g}",
+                f"{best.remote:.0%}",
+                "–" if best.operator is None else f"{best.operator:.0%}",
                 ", ".join(method_label(grid, m) for m in meeting) or "none",
             ]
         )
