@@ -186,6 +186,15 @@ def test_a_second_run_skips_every_finished_run(finished_sweep: Path) -> None:
     assert run_files(finished_sweep) == before
 
 
+def test_a_sweep_resumes_with_another_checkpoint_interval(tmp_path: Path) -> None:
+    resumed = tmp_path / "resumed"
+    prepare(tiny(), resumed)
+    assert len(prepare(tiny(checkpoint_every=200), resumed)) == len(tiny().jobs())
+    assert json.loads((resumed / "sweep.json").read_text())["grid"]["checkpoint_every"] == 200
+    with pytest.raises(ValueError, match=r"differs in eval_episodes, steps\)"):
+        prepare(tiny(checkpoint_every=300, steps=240, eval_episodes=3), resumed)
+
+
 def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -> None:
     partial = tmp_path / "partial"
     partial.mkdir()

@@ -46,6 +46,8 @@ from pmdc.experiments.train import RunConfig
 from pmdc.validation import check_integer
 
 SWEEP_FILE = "sweep.json"
+#: Grid settings a resumed sweep may change: they do not alter what its runs learn.
+GRID_RESUMABLE_CHANGES = ("checkpoint_every",)
 ERROR_FILE = "error.txt"
 BACKENDS = ("local", "ray")
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
@@ -189,10 +191,13 @@ def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
         defaults = Grid(name=grid.name).as_dict()
         recorded = {**{key: defaults[key] for key in defaults if key not in saved["grid"]}}
         recorded.update(saved["grid"])
-        if recorded != grid.as_dict():
-            changed = sorted(
-                key for key, value in grid.as_dict().items() if recorded.get(key) != value
-            )
+        current = grid.as_dict()
+        changed = sorted(
+            key
+            for key in {*recorded, *current} - set(GRID_RESUMABLE_CHANGES)
+            if recorded.get(key) != current.get(key)
+        )
+        if changed:
             raise ValueError(
                 f"out {str(out)!r} holds a sweep of another grid "
                 f"(differs in {', '.join(changed)}); use another directory"
