@@ -25,6 +25,7 @@ import torch
 
 import pmdc
 from pmdc.cli import HELD_OUT_SEED
+from pmdc.experiments.inspection import critic_state
 from pmdc.experiments.train import RunConfig, train_seeds
 
 SEEDS = (0, 1, 2)
@@ -71,12 +72,9 @@ def inspect(run_directory: Path) -> tuple[float, float, float, float]:
         observation, _, terminated, truncated, _ = env.step(action)
         done = terminated or truncated
     env.close()
-    agent, buffer = run.agent, run.agent.buffer
-    sample = slice(0, min(buffer.size, 1000))
-    q = agent.q_values(buffer.critic_observations[sample], buffer.actions[sample]).mean().item()
-    implied = buffer.rewards[: buffer.size].mean().item() / (1.0 - agent.config.gamma)
-    alpha = agent.log_entropy_coefficient.exp().item()
-    return float(np.std(actions, axis=0).max()), alpha, q, implied
+    critic = critic_state(run, np.asarray(actions))
+    spread = float(np.std(actions, axis=0).max())
+    return spread, critic.entropy_coefficient, critic.mean_q, critic.implied_return
 
 
 def main() -> None:

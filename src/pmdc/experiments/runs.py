@@ -65,6 +65,7 @@ class TrainedRun:
         agent: the SAC learner with the checkpoint's networks.
         dynamics: the PMDC ensemble's state (``None`` for the other methods).
         summary: ``summary.json`` of a finished run, else ``None``.
+        steps: the environment steps its checkpoint had trained.
     """
 
     directory: Path
@@ -72,6 +73,7 @@ class TrainedRun:
     agent: SAC
     dynamics: dict[str, Any] | None
     summary: dict[str, Any] | None
+    steps: int
 
     def policy(self, observation: np.ndarray) -> np.ndarray:
         """The trained policy's deterministic action."""
@@ -138,4 +140,6 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
     agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed, critic_dim=critic_dim)
     agent.load_state_dict(checkpoint["agent"])
     summary = read_json(directory / SUMMARY) if (directory / SUMMARY).is_file() else None
-    return TrainedRun(directory, config, agent, checkpoint["dynamics"], summary)
+    return TrainedRun(
+        directory, config, agent, checkpoint["dynamics"], summary, int(checkpoint["steps"])
+    )

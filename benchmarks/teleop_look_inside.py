@@ -1,0 +1,123 @@
+"""Look inside a teleop sweep's learned runs: what the offset and gains do, what the critic holds.
+
+For every learned run of the sweep (finished ones; with ``--unfinished`` also those that have
+only a checkpoint), :func:`pmdc.experiments.inspection.look_inside` on the run's own held-out
+evaluation episodes: the tracking error of the policy, of the policy without its setpoint
+offset, with its gains held at their median, and of its mean action as a constant; the median
+gains it chose; how much of the operator's coming motion its offset anticipates (the best lead,
+the slope, the share explained); its entropy coefficient, its critics' mean value against the
+return its rewards imply, and the share of saturated action components. Writes every run's
+figures to ``--out`` (JSON) and prints, last, a table of each cell's medians over its seeds.
+
+    python benchmarks/teleop_look_inside.py --sweep runs/teleop --out results/teleop/inside.json \\
+        [--delays teleop-90-130] [--methods pmdc bpql] [--episodes 10] [--unfinished]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import pmdc
+from pmdc.experiments.grids import is_pd_row
+from pmdc.experiments.inspection import look_inside
+from pmdc.experiments.rundir import CHECKPOINT, SUMMARY, atomic_write_json
+from pmdc.experiments.sweep import load_sweep
+
+COLUMNS = (
+    "steps",
+    "policy",
+    "no offset",
+    "constant gains",
+    "constant action",
+    "Kp",
+    "Kd",
+    "offset (mm)",
+    "lead",
+    "slope",
+    "explained",
+    "alpha",
+    "mean Q",
+    "implied return",
+    "saturated",
+)
+
+
+def figures(run_directory: Path, episodes: int | None) -> dict[str, Any]:
+    """One run's row: the columns above, and the steps it had trained."""
+    run = pmdc.load_run(run_directory)
+    inside = look_inside(run, episodes)
+    row: dict[str, Any] = {name: a.tracking_error for name, a in inside.ablations.items()}
+    row["remote success"] = inside.ablations["policy"].remote_success
+    row["Kp"], row["Kd"] = inside.gains[:2]
+    if inside.offset is not None:
+        row["offset (mm)"] = inside.offset.mean_offset
+        row["lead"], row["slope"] = inside.offset.lead, inside.offset.slope
+        row["explained"] = inside.offset.explained
+    critic = inside.critic
+    row["alpha"], row["mean Q"] = critic.entropy_coefficient, critic.mean_q
+    row["implied return"], row["saturated"] = critic.implied_return, critic.saturated
+    row["steps"] = run.steps
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sweep", type=Path, required=True, help="a teleop sweep directory")
+    parser.add_argument("--out", type=Path, required=True, help="every run's figures (.json)")
+    parser.add_argument("--delays", nargs="+", help="the sweep's delays to look at (default all)")
+    parser.add_argument("--methods", nargs="+", help="its learned methods (default all)")
+    parser.add_argument("--episodes", type=int, help="per variant (default: the run's own)")
+    parser.add_argument(
+        "--unfinished", action="store_true", help="also runs with a checkpoint and no summary"
+    )
+    args = parser.parse_args()
+    if args.out.suffix != ".json":
+        parser.error(f"--out must be a .json file, got {str(args.out)!r}")
+    grid, seeds = load_sweep(args.sweep)
+    learned = [m for m in grid.methods if not is_pd_row(m)]
+    for name, chosen, allowed in (
+        ("--delays", args.delays, grid.columns),
+        ("--methods", args.methods, learned),
+    ):
+        unknown = sorted(set(chosen or ()) - set(allowed))
+        if unknown:
+            parser.error(f"{name} must be among {list(allowed)}, got {unknown}")
+    if args.episodes is not None and args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    torch.set_num_threads(1)
+    rows: dict[str, dict[str, Any]] = {}
+    for delay in args.delays or grid.columns:
+        for method in args.methods or learned:
+            for seed in range(seeds):
+                name = f"{method}/{delay}/seed-{seed}"
+                directory = args.sweep / name
+                ready = (directory / SUMMARY).is_file() or (
+                    args.unfinished and (directory / CHECKPOINT).is_file()
+                )
+                if ready:
+                    rows[name] = figures(directory, args.episodes)
+                    print(name, json.dumps(rows[name]), flush=True)
+    if not rows:
+        parser.error(f"no learned run of {str(args.sweep)!r} to look at")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(args.out, rows)
+    print("| cell | seeds | " + " | ".join(COLUMNS) + " |")
+    print("|---|---|" + "---|" * len(COLUMNS))
+    cells = sorted({name.rsplit("/", 1)[0] for name in rows})
+    for cell in cells:
+        members = [row for name, row in rows.items() if name.rsplit("/", 1)[0] == cell]
+        values = [
+            np.median([row[column] for row in members]) if column in members[0] else np.nan
+            for column in COLUMNS
+        ]
+        print(f"| {cell} | {len(members)} | " + " | ".join(f"{v:.3g}" for v in values) + " |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,252 @@
+"""Look inside a trained teleop run: what its offset and gains do, and what its critic believes.
+
+Three questions of issue 18's "look inside", each answered on the run's own held-out
+evaluation episodes (:func:`pmdc.experiments.evaluation.evaluate`, deterministic policy, the
+PMDC ensemble frozen):
+
+* **Ablations** (:func:`ablations`): the tracking error of the policy as trained, and of the
+  same policy with one part taken away: its setpoint offset set to zero (the remote then follows
+  the position the packet left with), its gains held at their median over its own evaluation,
+  and the whole action replaced by its mean there (a constant policy that ignores what it
+  sees). "Do the gains matter once the setpoint is predicted" is the second row against the
+  first.
+* **The offset's lead** (:func:`offset_lead`): how much of the operator's coming motion the
+  offset anticipates. An offset ``o_t`` sent with the operator at ``x_L(t)`` that anticipates
+  the operator's position ``d`` steps later would be ``x_L(t + d) - x_L(t)``; the least-squares
+  slope of ``o`` on that displacement (1: all of it, 0: none) and the share of the offset it
+  explains, at the lead ``d`` that explains the most.
+* **The critic** (:func:`critic_state`): the entropy coefficient, the twin critics' mean value on
+  the replay against the return its rewards imply (``mean reward / (1 - gamma)``), and the share
+  of the policy's action components within 0.05 of the bounds (the tanh saturated).
+
+Example:
+    >>> import pmdc  # doctest: +SKIP
+    >>> from pmdc.experiments.inspection import look_inside  # doctest: +SKIP
+    >>> look_inside(pmdc.load_run("runs/teleop/pmdc/teleop-90-130/seed-0"))  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from pmdc.delays import parse_delay
+from pmdc.envs.teleop import local_site_of
+from pmdc.experiments.evaluation import Evaluation, evaluate
+from pmdc.experiments.runs import TrainedRun
+
+#: The action's gain pair; under ``command="gains+setpoint"`` the offset follows.
+GAINS, OFFSET = slice(0, 2), slice(2, 5)
+
+#: A component this close to a bound of ``[-1, 1]`` counts as saturated.
+SATURATION_MARGIN = 0.05
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Ablation:
+    """One variant of the policy on the run's evaluation episodes.
+
+    Attributes:
+        tracking_error: mean ``||x_R - x_L||`` over the operator's episode (mm).
+        remote_success: the share of episodes whose remote did its task.
+    """
+
+    tracking_error: float
+    remote_success: float
+
+
+@dataclass(frozen=True)
+class OffsetLead:
+    """How the policy's setpoint offset relates to the operator's coming motion.
+
+    Attributes:
+        mean_offset: the offset's mean length over the operator's episode (mm).
+        lead: the lead (steps) whose displacement explains the offset best.
+        slope: the least-squares slope of the offset on that displacement.
+        explained: the share of the offset's squared length that ``slope`` times the
+            displacement explains, in ``[0, 1]`` (0: an offset unrelated to the motion).
+    """
+
+    mean_offset: float
+    lead: int
+    slope: float
+    explained: float
+
+
+@dataclass(frozen=True)
+class CriticState:
+    """What the run's critic and entropy coefficient hold at its checkpoint.
+
+    Attributes:
+        entropy_coefficient: SAC's tuned ``alpha``.
+        mean_q: the twin critics' mean value over the replay's transitions.
+        implied_return: ``mean reward / (1 - gamma)`` over the same transitions.
+        saturated: the share of the policy's action components within
+            :data:`SATURATION_MARGIN` of a bound, over its evaluation.
+    """
+
+    entropy_coefficient: float
+    mean_q: float
+    implied_return: float
+    saturated: float
+
+
+@dataclass(frozen=True)
+class LookInside:
+    """:func:`look_inside`'s answer.
+
+    Attributes:
+        ablations: tracking and remote success of ``policy``, ``no offset`` (absent under
+            ``command="gains"``), ``constant gains`` and ``constant action``.
+        gains: the median ``(Kp, Kd)`` the remote applied over the operator's episode, once
+            the first packet has landed, and their interquartile ranges,
+            ``(kp, kd, kp_iqr, kd_iqr)``.
+        offset: the offset's lead (``None`` under ``command="gains"``).
+        critic: the critic's state.
+    """
+
+    ablations: dict[str, Ablation]
+    gains: tuple[float, float, float, float]
+    offset: OffsetLead | None
+    critic: CriticState
+
+
+class _ActionLog(gym.Wrapper[Any, Any, Any, Any]):
+    """The actions sent at each episode's environment steps, clipped as the local site clips.
+
+    The channel goes on stepping after the environment's episode ends, until the last
+    observation arrives; those steps run no environment step and are not logged.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        self.episodes: list[list[np.ndarray]] = []
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self.episodes.append([])
+        return self.env.reset(**kwargs)
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        result = self.env.step(action)
+        if "environment_info" in result[4]:
+            self.episodes[-1].append(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0))
+        return result
+
+
+def _ablation(evaluation: Evaluation) -> Ablation:
+    summary = evaluation.summary()
+    return Ablation(1000 * summary["eval_tracking_error"], summary["eval_remote_success"])
+
+
+def offset_lead(
+    offsets: np.ndarray, local_positions: np.ndarray, operating: np.ndarray, max_lead: int
+) -> OffsetLead:
+    """The offset's relation to the operator's motion ``1 .. max_lead`` steps ahead.
+
+    Args:
+        offsets: the offset (m) sent at each step, ``(episodes, steps, 3)``.
+        local_positions: the operator's position (m) after each step, same shape.
+        operating: whether each step lies in the operator's episode, ``(episodes, steps)``.
+        max_lead: the longest lead tried (steps).
+
+    The packet of step ``t`` leaves with the position after step ``t - 1``; step 0's is left
+    out. Only pairs whose later step lies in the operator's episode count.
+    """
+    if max_lead < 1:
+        raise ValueError(f"max_lead must be >= 1, got {max_lead}")
+    steps = offsets.shape[1]
+    mean = 1000 * float(np.linalg.norm(offsets[operating], axis=-1).mean())
+    best: OffsetLead | None = None
+    for lead in range(1, min(max_lead, steps - 1) + 1):
+        sent = local_positions[:, : steps - lead]  # after step t - 1, for t = 1 .. steps - lead
+        offset = offsets[:, 1 : steps - lead + 1]
+        displacement = local_positions[:, lead:] - sent
+        keep = operating[:, lead:]
+        o, x = offset[keep], displacement[keep]
+        scale = float(np.sum(x * x))
+        total = float(np.sum(o * o))
+        slope = float(np.sum(o * x)) / scale if scale > 0 else 0.0
+        explained = 1.0 - float(np.sum((o - slope * x) ** 2)) / total if total > 0 else 0.0
+        if best is None or explained > best.explained:
+            best = OffsetLead(mean, lead, slope, explained)
+    if best is None:
+        raise ValueError(f"episodes of {steps} steps are too short for a lead")
+    return best
+
+
+def critic_state(run: TrainedRun, actions: np.ndarray, sample: int = 1000) -> CriticState:
+    """The run's critic on the first ``sample`` replay transitions, and ``actions``' saturation."""
+    agent, buffer = run.agent, run.agent.buffer
+    rows = slice(0, min(buffer.size, sample))
+    q = agent.q_values(buffer.critic_observations[rows], buffer.actions[rows]).mean().item()
+    implied = buffer.rewards[: buffer.size].mean().item() / (1.0 - agent.config.gamma)
+    saturated = float(np.mean(np.abs(actions) > 1.0 - SATURATION_MARGIN))
+    alpha = agent.log_entropy_coefficient.exp().item()
+    return CriticState(alpha, q, implied, saturated)
+
+
+def look_inside(run: TrainedRun, episodes: int | None = None) -> LookInside:
+    """Ablations, gains, the offset's lead and the critic of ``run`` (see the module).
+
+    Args:
+        run: a teleop-layout run from :func:`pmdc.load_run`.
+        episodes: evaluation episodes per variant (default: the run's own ``eval_episodes``).
+
+    Raises:
+        ValueError: for a run of the paper's layout, or a bad ``episodes``.
+    """
+    config = run.config
+    episodes = config.eval_episodes if episodes is None else episodes
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    env = run.make_env()
+    try:
+        if local_site_of(env) is None:
+            raise ValueError(f"run {str(run.directory)!r} is not of the teleoperation layout")
+        log = _ActionLog(env)
+        trained = evaluate(log, run.policy, episodes, config.seed)
+        assert trained.settling is not None  # the teleop layout's evaluation records it
+        operating = ~trained.settling
+        actions = np.asarray(log.episodes)  # (episodes, steps, action components)
+        median_gains = np.median(actions[operating][:, GAINS], axis=0)
+        mean_action = actions[operating].mean(axis=0)
+        variants: dict[str, Policy] = {}
+        with_offset = actions.shape[-1] > 2
+        if with_offset:
+            variants["no offset"] = _replacing(run.policy, OFFSET, np.zeros(3))
+        variants["constant gains"] = _replacing(run.policy, GAINS, median_gains)
+        variants["constant action"] = lambda _observation: mean_action
+        results = {"policy": _ablation(trained)}
+        for name, policy in variants.items():
+            results[name] = _ablation(evaluate(env, policy, episodes, config.seed))
+    finally:
+        env.close()
+    assert trained.gains is not None  # recorded by every evaluation since issue 16
+    forward, _ = parse_delay(config.delay).distributions(config.env.control_period_ms)
+    # Before the first packet lands (``forward.min_steps``) the initial packet's gains apply.
+    applied = trained.gains[:, forward.min_steps :][operating[:, forward.min_steps :]]
+    q1, median, q3 = np.percentile(applied, [25, 50, 75], axis=0)
+    gains = (float(median[0]), float(median[1]), float(q3[0] - q1[0]), float(q3[1] - q1[1]))
+    offset = None
+    if with_offset:
+        offsets = actions[..., OFFSET] * config.env.offset_bound
+        max_lead = 2 * forward.max_steps + 2  # room for a lead past the packet's landing
+        offset = offset_lead(offsets, trained.local_positions, operating, max_lead)
+    return LookInside(results, gains, offset, critic_state(run, actions))
+
+
+def _replacing(policy: Policy, part: slice, values: np.ndarray) -> Policy:
+    """``policy`` with the components ``part`` of every action set to ``values``."""
+
+    def replaced(observation: np.ndarray) -> np.ndarray:
+        action = np.array(policy(observation), dtype=np.float64)
+        action[part] = values
+        return action
+
+    return replaced

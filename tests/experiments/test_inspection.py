@@ -1,0 +1,100 @@
+"""``pmdc.experiments.inspection``: a teleop run's ablations, offset lead and critic."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pmdc
+from pmdc.experiments.inspection import look_inside, offset_lead
+from pmdc.experiments.rundir import SUMMARY, read_json
+from pmdc.experiments.train import RunConfig, train
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def teleop_run(out: Path, command: str) -> Path:
+    config = RunConfig(
+        method="sac", env_id=POINT_MASS, preset="quick", delay="none", steps=200,
+        eval_episodes=2,
+    ).overridden([
+        f"env.command={command}", "env.observation=scene", "env.operator=human",
+        "run.delay=teleop-90-130",
+    ])  # fmt: skip
+    train(config, out, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def setpoint_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return teleop_run(tmp_path_factory.mktemp("runs") / "sac", "gains+setpoint")
+
+
+def test_the_policy_row_is_the_runs_own_evaluation(setpoint_run: Path) -> None:
+    run = pmdc.load_run(setpoint_run)
+    inside = look_inside(run)
+    summary = read_json(setpoint_run / SUMMARY)
+    assert run.steps == summary["steps"] >= 200
+    assert set(inside.ablations) == {"policy", "no offset", "constant gains", "constant action"}
+    policy = inside.ablations["policy"]
+    assert policy.tracking_error == pytest.approx(1000 * summary["eval_tracking_error"], abs=0)
+    assert policy.remote_success == summary["eval_remote_success"]
+    assert inside.ablations["no offset"].tracking_error != policy.tracking_error
+    kp, kd, kp_iqr, kd_iqr = inside.gains
+    assert 0 < kp <= 60 and 0 <= kd and kp_iqr >= 0 and kd_iqr >= 0
+    assert inside.offset is not None and 0 < inside.offset.mean_offset <= 1000 * 0.25 * 3**0.5
+    critic = inside.critic
+    assert critic.implied_return < 0 and np.isfinite(critic.mean_q)
+    assert 0 <= critic.saturated <= 1 and critic.entropy_coefficient == pytest.approx(1.0)
+
+
+def test_a_gains_run_has_no_offset_to_look_at(tmp_path: Path) -> None:
+    inside = look_inside(pmdc.load_run(teleop_run(tmp_path / "sac", "gains")), episodes=1)
+    assert set(inside.ablations) == {"policy", "constant gains", "constant action"}
+    assert inside.offset is None
+
+
+def test_a_paper_run_and_bad_episodes_are_refused(setpoint_run: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="episodes must be an integer >= 1, got 0"):
+        look_inside(pmdc.load_run(setpoint_run), episodes=0)
+    config = RunConfig(
+        method="sac", env_id=POINT_MASS, preset="quick", delay="paper-90-130", steps=100,
+        eval_episodes=1,
+    )  # fmt: skip
+    train(config, tmp_path / "paper", progress=False)
+    with pytest.raises(ValueError, match="is not of the teleoperation layout"):
+        look_inside(pmdc.load_run(tmp_path / "paper"))
+
+
+def walk(episodes: int = 3, steps: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(0)
+    positions = np.cumsum(rng.normal(0.0, 0.01, (episodes, steps, 3)), axis=1)
+    operating = np.ones((episodes, steps), dtype=bool)
+    operating[:, -10:] = False
+    return positions, operating
+
+
+def ahead(positions: np.ndarray, lead: int) -> np.ndarray:
+    """The offset that anticipates the motion ``lead`` steps past each packet's position."""
+    offsets = np.zeros_like(positions)
+    steps = positions.shape[1]
+    offsets[:, 1 : steps - lead + 1] = positions[:, lead:] - positions[:, : steps - lead]
+    return offsets
+
+
+def test_an_offset_that_anticipates_is_found_at_its_lead() -> None:
+    positions, operating = walk()
+    exact = offset_lead(ahead(positions, 3), positions, operating, max_lead=8)
+    assert (exact.lead, exact.slope, exact.explained) == (3, pytest.approx(1.0), pytest.approx(1.0))
+    half = offset_lead(0.5 * ahead(positions, 5), positions, operating, max_lead=8)
+    assert (half.lead, half.slope, half.explained) == (5, pytest.approx(0.5), pytest.approx(1.0))
+    noise = np.random.default_rng(1).normal(0.0, 0.01, positions.shape)
+    unrelated = offset_lead(noise, positions, operating, max_lead=8)
+    assert unrelated.explained < 0.05 and abs(unrelated.slope) < 0.2
+    assert unrelated.mean_offset == pytest.approx(
+        1000 * np.linalg.norm(noise[operating], axis=-1).mean()
+    )
+    still = offset_lead(np.zeros_like(positions), positions, operating, max_lead=8)
+    assert (still.slope, still.explained, still.mean_offset) == (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="max_lead must be >= 1, got 0"):
+        offset_lead(noise, positions, operating, max_lead=0)
