@@ -43,8 +43,11 @@ lint: install
 	$(BIN)/ruff format --check src tests benchmarks
 	$(BIN)/mypy
 
+# The suite in TEST_WORKERS processes (pytest-xdist), a test file to a process so that each
+# file's shared fixtures are built once: on these 2-core machines about half the serial time.
+TEST_WORKERS ?= 2
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 clean:
 	rm -rf $(VENV)

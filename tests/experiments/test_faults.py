@@ -18,9 +18,7 @@ from pmdc.experiments.rundir import atomic_write_text, exclusive
 from pmdc.experiments.sweep import run_sweep
 from pmdc.experiments.train import RunConfig, train
 from pmdc.learning.dynamics import DynamicsConfig, EnsembleDivergence
-from tests.experiments.test_sweep import reproduce_command, tiny
-
-POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+from tests.experiments.sweeps import POINT_MASS, reproduce_command, tiny
 
 
 def quick(**overrides: object) -> RunConfig:

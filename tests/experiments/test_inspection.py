@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import pmdc
-from pmdc.experiments.inspection import look_inside, offset_lead
+from pmdc.experiments.evaluation import evaluate
+from pmdc.experiments.inspection import OFFSET, _ActionLog, look_inside, offset_lead
 from pmdc.experiments.rundir import SUMMARY, read_json
 from pmdc.experiments.train import RunConfig, train
 
@@ -98,3 +99,34 @@ def test_an_offset_that_anticipates_is_found_at_its_lead() -> None:
     assert (still.slope, still.explained, still.mean_offset) == (0.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="max_lead must be >= 1, got 0"):
         offset_lead(noise, positions, operating, max_lead=0)
+
+
+def test_an_offset_replaying_the_operators_motion_shows_its_lead_in_the_real_layout() -> None:
+    """The alignment of packets and positions, end to end on the point mass's teleop layout."""
+    lead, bound = 4, 0.25
+    make = lambda: pmdc.make_env(  # noqa: E731
+        POINT_MASS, delay="teleop-90-130", method="sac", seed=0, operator="human",
+        command="gains+setpoint", observation="scene", offset_bound=bound,
+    )  # fmt: skip
+    still = evaluate(make(), lambda _obs: np.zeros(5), 1, seed=0)
+    positions = still.local_positions[0]
+    calls = iter(range(10_000))
+
+    def replaying(_observation: np.ndarray) -> np.ndarray:
+        t = next(calls)
+        action = np.zeros(5)
+        if 1 <= t <= len(positions) - lead:  # the motion over the next `lead` steps
+            action[OFFSET] = (positions[t - 1 + lead] - positions[t - 1]) / bound
+        return action
+
+    log = _ActionLog(make())
+    replayed = evaluate(log, replaying, 1, seed=0)
+    np.testing.assert_array_equal(replayed.local_positions, still.local_positions)
+    offsets = np.asarray(log.episodes)[..., OFFSET] * bound
+    assert np.abs(offsets).max() < bound  # none clipped
+    assert replayed.settling is not None
+    found = offset_lead(offsets, replayed.local_positions, ~replayed.settling, max_lead=10)
+    assert found.lead == lead
+    assert (found.slope, found.explained) == (pytest.approx(1.0), pytest.approx(1.0))
+    landed = np.asarray(log.landed)[0]
+    assert not landed[:8].any() and landed[24:].all()  # the forward link takes 8 to 12 steps

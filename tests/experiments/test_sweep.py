@@ -1,13 +1,7 @@
 import dataclasses
 import json
-import os
 import re
 import shutil
-import signal
-import subprocess
-import sys
-import tempfile
-import time
 from pathlib import Path
 
 import pytest
@@ -25,49 +19,8 @@ from pmdc.experiments.report import (
 )
 from pmdc.experiments.report.tables import _failed_episodes
 from pmdc.experiments.rundir import EVALUATION
-from pmdc.experiments.sweep import GRIDS, Grid, prepare, run_sweep
-
-POINT_MASS = "pmdc/LocalRemotePointMass-v0"
-
-
-def tiny(**overrides: object) -> Grid:
-    settings: dict[str, object] = {
-        "env_id": POINT_MASS,
-        "steps": 1_100,  # past the ensemble's start (1,000 transitions), for Fig. 2
-        "checkpoint_every": 550,
-        "eval_episodes": 2,
-        "seeds": 2,
-        "pd_kp_grid": (30.0, 60.0),
-        "pd_kd_grid": (0.0,),
-        "pd_tuning_episodes": 1,
-    }
-    return dataclasses.replace(GRIDS["quick"], **{**settings, **overrides})  # type: ignore[arg-type]
-
-
-def run_files(root: Path) -> dict[str, str]:
-    """Each run file a report reads, with its content (wall times left out)."""
-    files = {}
-    for path in sorted(root.rglob("*")):
-        if path.name == "metrics.csv":
-            files[str(path.relative_to(root))] = "".join(
-                ",".join(cell for k, cell in enumerate(line.split(",")) if k != 4)
-                for line in path.read_text().splitlines(keepends=True)
-            )
-        elif path.name in ("config.json", "evaluation.npz"):
-            files[str(path.relative_to(root))] = path.name
-        elif path.name == "summary.json":
-            summary = json.loads(path.read_text())
-            files[str(path.relative_to(root))] = str(summary["eval_reward_mean"])
-    return files
-
-
-def reproduce_command(out: Path, steps: int, workers: int) -> list[str]:
-    """``pmdc reproduce`` of the quick grid on the point mass, one seed, no report (last)."""
-    return [
-        sys.executable, "-m", "pmdc.cli", "reproduce", "--grid", "quick", "--env", POINT_MASS,
-        "--steps", str(steps), "--seeds", "1", "--workers", str(workers), "--out", str(out),
-        "--no-report",
-    ]  # fmt: skip
+from pmdc.experiments.sweep import prepare, run_sweep
+from tests.experiments.sweeps import run_files, tiny
 
 
 @pytest.fixture(scope="module")
@@ -234,69 +187,6 @@ def test_more_seeds_extend_a_sweep(finished_sweep: Path, tmp_path: Path) -> None
     jobs = prepare(tiny(), tmp_path / "more", seeds=3)
     assert len(jobs) == 3 * 19
     assert json.loads((tmp_path / "more" / "sweep.json").read_text())["seeds"] == 3
-
-
-def test_a_killed_sweep_loses_no_finished_run(tmp_path: Path) -> None:
-    out = tmp_path / "killed"
-    command = reproduce_command(out, steps=400, workers=1)
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 300  # a guard against a hang, generous for a loaded machine
-    while len(list(out.glob("*/*/*/summary.json"))) < 5:  # the three PD rows and two runs
-        assert time.monotonic() < deadline and process.poll() is None
-        time.sleep(0.1)
-    process.send_signal(signal.SIGKILL)  # the harshest: no handler runs in the sweep
-    process.wait()
-    time.sleep(3.0)  # the orphaned worker notices within a second that its parent is gone
-    sizes = {path: path.stat().st_size for path in out.rglob("*") if path.is_file()}
-    time.sleep(2.0)
-    assert {path: path.stat().st_size for path in out.rglob("*") if path.is_file()} == sizes
-    finished = {path: path.read_text() for path in out.glob("*/*/*/summary.json")}
-    assert len(finished) >= 5
-
-    rerun = subprocess.run(command[:-1], capture_output=True, text=True, check=True)
-    skipped = [line for line in rerun.stdout.splitlines() if line.strip().startswith("skipped")]
-    assert len(skipped) == len(finished)
-    for path, text in finished.items():
-        assert path.read_text() == text  # not recomputed
-    _, _, runs = collect(out)
-    assert all(run.status == "finished" for run in runs)
-    assert "Not in the tables" not in write_report(out).read_text()
-
-
-def test_a_terminated_sweep_stops_its_workers(tmp_path: Path) -> None:
-    out = tmp_path / "terminated"
-    command = reproduce_command(out, steps=2000, workers=2)
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300  # a guard against a hang, generous for a loaded machine
-    while not list(out.glob("sac/*/*/metrics.csv")):
-        assert time.monotonic() < deadline and process.poll() is None
-        time.sleep(0.1)
-    process.send_signal(signal.SIGTERM)
-    _, stderr = process.communicate(timeout=30)
-    assert process.returncode == 143  # 128 + SIGTERM, as the shell reports it
-    assert "rerun the same command to continue" in stderr
-    sizes = {path: path.stat().st_size for path in out.rglob("*") if path.is_file()}
-    time.sleep(2.0)  # a worker still alive would go on writing its metrics
-    assert {path: path.stat().st_size for path in out.rglob("*") if path.is_file()} == sizes
-
-
-def test_the_ray_backend_writes_what_the_local_one_does(tmp_path: Path) -> None:
-    ray = pytest.importorskip("ray")
-    grid = tiny(seeds=1, delays=("paper-90-130",), methods=("sac", "pmdc"))
-    run_sweep(grid, tmp_path / "local", workers=2)
-    temporary = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # Ray's socket paths must be short
-    old_home = os.environ.get("HOME")
-    os.environ["HOME"] = temporary
-    try:
-        ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temporary, log_to_driver=False)
-        outcomes = run_sweep(grid, tmp_path / "ray", backend="ray")
-    finally:
-        ray.shutdown()
-        if old_home is not None:
-            os.environ["HOME"] = old_home
-    assert {outcome.status for outcome in outcomes} == {"done"}
-    local, remote = run_files(tmp_path / "local"), run_files(tmp_path / "ray")
-    assert local == remote and len(local) == 3 + 3 * 4  # PD: no metrics.csv
 
 
 def test_two_sweeps_cannot_share_a_directory(finished_sweep: Path) -> None:

@@ -4,20 +4,23 @@ Three questions of issue 18's "look inside", each answered on the run's own held
 evaluation episodes (:func:`pmdc.experiments.evaluation.evaluate`, deterministic policy, the
 PMDC ensemble frozen):
 
-* **Ablations** (:func:`ablations`): the tracking error of the policy as trained, and of the
-  same policy with one part taken away: its setpoint offset set to zero (the remote then follows
-  the position the packet left with), its gains held at their median over its own evaluation,
-  and the whole action replaced by its mean there (a constant policy that ignores what it
-  sees). "Do the gains matter once the setpoint is predicted" is the second row against the
-  first.
+* **Ablations** (:attr:`LookInside.ablations`): the tracking error of the policy as trained,
+  and of the same policy with one part taken away: its setpoint offset set to zero (the remote
+  then follows the position the packet left with), its gains held at their median over its own
+  evaluation, and the whole action replaced by its mean there (a constant policy that ignores
+  what it sees). "Do the gains matter once the setpoint is predicted" is the constant-gains row
+  against the policy's.
 * **The offset's lead** (:func:`offset_lead`): how much of the operator's coming motion the
-  offset anticipates. An offset ``o_t`` sent with the operator at ``x_L(t)`` that anticipates
-  the operator's position ``d`` steps later would be ``x_L(t + d) - x_L(t)``; the least-squares
-  slope of ``o`` on that displacement (1: all of it, 0: none) and the share of the offset it
-  explains, at the lead ``d`` that explains the most.
-* **The critic** (:func:`critic_state`): the entropy coefficient, the twin critics' mean value on
-  the replay against the return its rewards imply (``mean reward / (1 - gamma)``), and the share
-  of the policy's action components within 0.05 of the bounds (the tanh saturated).
+  offset anticipates. The packet of step ``t`` leaves with the operator's position after step
+  ``t - 1``; an offset that anticipates the operator's position ``d`` steps later is the
+  displacement over those ``d`` steps. The least-squares slope of the offset on that
+  displacement (1: all of it, 0: none) and the share of the offset it explains, at the lead
+  ``d`` that explains the most. Behind a constant forward delay ``k`` a perfect offset shows
+  ``d = k + 1``: the packet lands after ``k`` steps and its setpoint is held over the next.
+* **The critic** (:func:`critic_state`): the entropy coefficient; the twin critics' mean value
+  on the replay's transitions against the return their rewards imply, ``mean reward /
+  (1 - gamma)`` (what the critic would hold with the entropy bonus gone); and the share of the
+  policy's action components within 0.05 of the bounds (the tanh saturated).
 
 Example:
     >>> import pmdc  # doctest: +SKIP
@@ -33,9 +36,10 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from pmdc.delays import parse_delay
-from pmdc.envs.teleop import local_site_of
+from pmdc.envs.teleop import SENT, local_site_of
 from pmdc.experiments.evaluation import Evaluation, evaluate
 from pmdc.experiments.runs import TrainedRun
 
@@ -85,7 +89,7 @@ class CriticState:
 
     Attributes:
         entropy_coefficient: SAC's tuned ``alpha``.
-        mean_q: the twin critics' mean value over the replay's transitions.
+        mean_q: the twin critics' mean value over every transition in the replay.
         implied_return: ``mean reward / (1 - gamma)`` over the same transitions.
         saturated: the share of the policy's action components within
             :data:`SATURATION_MARGIN` of a bound, over its evaluation.
@@ -105,8 +109,8 @@ class LookInside:
         ablations: tracking and remote success of ``policy``, ``no offset`` (absent under
             ``command="gains"``), ``constant gains`` and ``constant action``.
         gains: the median ``(Kp, Kd)`` the remote applied over the operator's episode, once
-            the first packet has landed, and their interquartile ranges,
-            ``(kp, kd, kp_iqr, kd_iqr)``.
+            the first sent packet had landed, and their interquartile ranges,
+            ``(kp, kd, kp_iqr, kd_iqr)`` (NaN where none landed within it).
         offset: the offset's lead (``None`` under ``command="gains"``).
         critic: the critic's state.
     """
@@ -118,24 +122,30 @@ class LookInside:
 
 
 class _ActionLog(gym.Wrapper[Any, Any, Any, Any]):
-    """The actions sent at each episode's environment steps, clipped as the local site clips.
+    """Each environment step's action and whether a sent packet (not the initial one) applied.
 
-    The channel goes on stepping after the environment's episode ends, until the last
-    observation arrives; those steps run no environment step and are not logged.
+    The actions are clipped as the local site clips them. The channel goes on stepping after
+    the environment's episode ends, until the last observation arrives; those steps run no
+    environment step and are not logged. (The wrapper hides a PMDC view's ``learn`` from
+    :func:`evaluate`: :meth:`TrainedRun.make_env` has already frozen the ensemble.)
     """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
         self.episodes: list[list[np.ndarray]] = []
+        self.landed: list[list[bool]] = []
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self.episodes.append([])
+        self.landed.append([])
         return self.env.reset(**kwargs)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         result = self.env.step(action)
-        if "environment_info" in result[4]:
+        info = result[4]
+        if "environment_info" in info:
             self.episodes[-1].append(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0))
+            self.landed[-1].append(bool(info["applied_action"][SENT] >= 0))
         return result
 
 
@@ -160,6 +170,14 @@ def offset_lead(
     """
     if max_lead < 1:
         raise ValueError(f"max_lead must be >= 1, got {max_lead}")
+    operating = np.asarray(operating)
+    if operating.dtype != bool or operating.shape != offsets.shape[:2]:
+        raise ValueError(
+            f"operating must be booleans shaped {offsets.shape[:2]}, got {operating.dtype} "
+            f"{operating.shape}"
+        )
+    if not operating.any():
+        raise ValueError("operating holds no step of the operator's episode")
     steps = offsets.shape[1]
     mean = 1000 * float(np.linalg.norm(offsets[operating], axis=-1).mean())
     best: OffsetLead | None = None
@@ -180,15 +198,16 @@ def offset_lead(
     return best
 
 
-def critic_state(run: TrainedRun, actions: np.ndarray, sample: int = 1000) -> CriticState:
-    """The run's critic on the first ``sample`` replay transitions, and ``actions``' saturation."""
+def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
+    """The run's critic on its replay's transitions, and the saturation of ``actions``."""
     agent, buffer = run.agent, run.agent.buffer
-    rows = slice(0, min(buffer.size, sample))
-    q = agent.q_values(buffer.critic_observations[rows], buffer.actions[rows]).mean().item()
-    implied = buffer.rewards[: buffer.size].mean().item() / (1.0 - agent.config.gamma)
+    stored = slice(0, buffer.size)
+    with torch.no_grad():
+        q = agent.q_values(buffer.critic_observations[stored], buffer.actions[stored])
+    implied = buffer.rewards[stored].mean().item() / (1.0 - agent.config.gamma)
     saturated = float(np.mean(np.abs(actions) > 1.0 - SATURATION_MARGIN))
     alpha = agent.log_entropy_coefficient.exp().item()
-    return CriticState(alpha, q, implied, saturated)
+    return CriticState(alpha, q.mean().item(), implied, saturated)
 
 
 def look_inside(run: TrainedRun, episodes: int | None = None) -> LookInside:
@@ -228,14 +247,17 @@ def look_inside(run: TrainedRun, episodes: int | None = None) -> LookInside:
     finally:
         env.close()
     assert trained.gains is not None  # recorded by every evaluation since issue 16
-    forward, _ = parse_delay(config.delay).distributions(config.env.control_period_ms)
-    # Before the first packet lands (``forward.min_steps``) the initial packet's gains apply.
-    applied = trained.gains[:, forward.min_steps :][operating[:, forward.min_steps :]]
-    q1, median, q3 = np.percentile(applied, [25, 50, 75], axis=0)
-    gains = (float(median[0]), float(median[1]), float(q3[0] - q1[0]), float(q3[1] - q1[1]))
+    # Until the first sent packet lands the initial packet's gains apply: left out.
+    applied = trained.gains[operating & np.asarray(log.landed)]
+    if len(applied):
+        q1, median, q3 = np.percentile(applied, [25, 50, 75], axis=0)
+        gains = (float(median[0]), float(median[1]), float(q3[0] - q1[0]), float(q3[1] - q1[1]))
+    else:  # no packet landed within the operator's episode
+        gains = (float("nan"),) * 4
     offset = None
     if with_offset:
         offsets = actions[..., OFFSET] * config.env.offset_bound
+        forward, _ = parse_delay(config.delay).distributions(config.env.control_period_ms)
         max_lead = 2 * forward.max_steps + 2  # room for a lead past the packet's landing
         offset = offset_lead(offsets, trained.local_positions, operating, max_lead)
     return LookInside(results, gains, offset, critic_state(run, actions))

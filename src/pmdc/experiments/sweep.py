@@ -34,7 +34,7 @@ from pmdc.experiments.baseline import run_fixed_gains
 from pmdc.experiments.grids import (
     GRIDS as GRIDS,
 )  # re-exported: pmdc.experiments.sweep.GRIDS is public
-from pmdc.experiments.grids import MAX_SEEDS, Grid, Job
+from pmdc.experiments.grids import MAX_SEEDS, RESUMABLE_CHANGES, Grid, Job
 from pmdc.experiments.rundir import (
     LOCK,
     atomic_write_json,
@@ -46,8 +46,6 @@ from pmdc.experiments.train import RunConfig
 from pmdc.validation import check_integer
 
 SWEEP_FILE = "sweep.json"
-#: Grid settings a resumed sweep may change: they do not alter what its runs learn.
-GRID_RESUMABLE_CHANGES = ("checkpoint_every",)
 ERROR_FILE = "error.txt"
 BACKENDS = ("local", "ray")
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
@@ -167,7 +165,8 @@ def pack_jobs(
 def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -> list[Job]:
     """Check ``out`` against ``grid`` and record the sweep; the jobs, before any work.
 
-    A sweep directory may be rerun with more seeds, never with another grid.
+    A sweep directory may be rerun with more seeds, never with another grid (its
+    ``checkpoint_every`` aside: :data:`~pmdc.experiments.grids.RESUMABLE_CHANGES`).
 
     Raises:
         ValueError: if ``out`` holds a sweep of another grid, or something that is not a sweep.
@@ -194,7 +193,7 @@ def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
         current = grid.as_dict()
         changed = sorted(
             key
-            for key in {*recorded, *current} - set(GRID_RESUMABLE_CHANGES)
+            for key in {*recorded, *current} - set(RESUMABLE_CHANGES)
             if recorded.get(key) != current.get(key)
         )
         if changed:
@@ -249,7 +248,8 @@ def run_sweep(
 
     Args:
         grid: what to run (:data:`GRIDS` has the named ones).
-        out: the sweep directory; created, or continued if it holds this grid already.
+        out: the sweep directory; created, or continued if it holds this grid already (its
+            ``checkpoint_every`` may differ).
         seeds: seeds ``0 .. seeds-1`` (default: the grid's).
         backend: ``local`` (a pool of processes here) or ``ray`` (tasks on a Ray cluster, whose
             workers must see ``out`` at the same path: a shared file system).

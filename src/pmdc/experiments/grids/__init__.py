@@ -43,6 +43,9 @@ from pmdc.validation import check_integer
 
 #: The most seeds a sweep may ask for (the paper ran 3, its grid here 5).
 MAX_SEEDS = 1_000
+
+#: Grid settings a sweep may change between sessions: they do not alter what its runs learn.
+RESUMABLE_CHANGES = ("checkpoint_every",)
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
 #: A delay's or method's name is a directory name: letters, digits, ``.``, ``_`` and ``-``.
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")

@@ -195,12 +195,13 @@ def table_i(grid: Grid, cells: Cells) -> list[str]:
 def is_paper_grid(grid: Grid) -> bool:
     """Whether the paper's published figures belong beside this grid's: the paper grid only.
 
-    Its seeds may differ; any other change (fewer steps, another system) makes it another grid.
+    Its seeds and checkpoint interval may differ; any other change (fewer steps, another system)
+    makes it another grid.
     """
-    from pmdc.experiments.grids import GRIDS
+    from pmdc.experiments.grids import GRIDS, RESUMABLE_CHANGES
 
-    ours, paper = grid.as_dict(), GRIDS["paper"].as_dict()
-    return {**ours, "seeds": 0} == {**paper, "seeds": 0}
+    ignored = {key: 0 for key in ("seeds", *RESUMABLE_CHANGES)}
+    return {**grid.as_dict(), **ignored} == {**GRIDS["paper"].as_dict(), **ignored}
 
 
 def ordered_methods(grid: Grid, order: Sequence[str]) -> list[str]:
