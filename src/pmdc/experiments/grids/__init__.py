@@ -46,6 +46,7 @@ MAX_SEEDS = 1_000
 
 #: Grid settings a sweep may change between sessions: they do not alter what its runs learn.
 RESUMABLE_CHANGES = ("checkpoint_every",)
+
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
 #: A delay's or method's name is a directory name: letters, digits, ``.``, ``_`` and ``-``.
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
