@@ -30,8 +30,7 @@ def run_files(root: Path) -> dict[str, str]:
     for path in sorted(root.rglob("*")):
         if path.name == "metrics.csv":
             files[str(path.relative_to(root))] = "".join(
-                ",".join(cell for k, cell in enumerate(line.split(",")) if k != 4)
-                for line in path.read_text().splitlines(keepends=True)
+                without_wall_time(line) for line in path.read_text().splitlines(keepends=True)
             )
         elif path.name in ("config.json", "evaluation.npz"):
             files[str(path.relative_to(root))] = path.name
@@ -39,6 +38,11 @@ def run_files(root: Path) -> dict[str, str]:
             summary = json.loads(path.read_text())
             files[str(path.relative_to(root))] = str(summary["eval_reward_mean"])
     return files
+
+
+def without_wall_time(row: str) -> str:
+    """A ``metrics.csv`` row without its wall time (its fifth column)."""
+    return ",".join(cell for k, cell in enumerate(row.split(",")) if k != 4)
 
 
 def reproduce_command(out: Path, steps: int, workers: int) -> list[str]:

@@ -20,7 +20,7 @@ from pmdc.experiments.report import (
 from pmdc.experiments.report.tables import _failed_episodes
 from pmdc.experiments.rundir import EVALUATION
 from pmdc.experiments.sweep import prepare, run_sweep
-from tests.experiments.sweeps import run_files, tiny
+from tests.experiments.sweeps import run_files, tiny, without_wall_time
 
 
 @pytest.fixture(scope="module")
@@ -146,6 +146,41 @@ def test_a_sweep_resumes_with_another_checkpoint_interval(tmp_path: Path) -> Non
     assert json.loads((resumed / "sweep.json").read_text())["grid"]["checkpoint_every"] == 200
     with pytest.raises(ValueError, match=r"differs in eval_episodes, steps\)"):
         prepare(tiny(checkpoint_every=300, steps=240, eval_episodes=3), resumed)
+
+
+def test_a_sweep_gives_a_cell_more_steps(finished_sweep: Path, tmp_path: Path) -> None:
+    longer = tmp_path / "longer"
+    shutil.copytree(finished_sweep, longer, ignore=shutil.ignore_patterns(".lock"))
+    cell = "sac/paper-90-130"
+    extended = tiny(overrides={cell: ("run.steps=1650",)})
+    prepare(extended, longer)
+    statuses = {f"{run.method}/{run.delay}": run.status for run in collect(longer)[2]}
+    assert statuses.pop(cell) == "unfinished"  # until it has its new steps
+    assert set(statuses.values()) == {"finished"}
+    outcomes = {outcome.name: outcome.status for outcome in run_sweep(extended, longer)}
+    assert {name for name, status in outcomes.items() if status == "done"} == {
+        f"{cell}/seed-0",
+        f"{cell}/seed-1",
+    }
+    assert {status for name, status in outcomes.items() if not name.startswith(cell)} == {"skipped"}
+    for seed in (0, 1):
+        run = f"{cell}/seed-{seed}"
+        assert json.loads((longer / run / "summary.json").read_text())["steps"] >= 1650
+        before = (finished_sweep / run / "metrics.csv").read_text().splitlines()
+        after = (longer / run / "metrics.csv").read_text().splitlines()
+        assert len(after) > len(before)
+        assert [without_wall_time(line) for line in after[: len(before)]] == [
+            without_wall_time(line) for line in before
+        ]
+    assert "1100 steps per learned run (1650 for sac at paper-90-130)" in (
+        write_report(longer).read_text()
+    )
+    for refused in ("run.steps=1200", "sac.tau=0.01"):  # fewer steps, another learner
+        with pytest.raises(ValueError, match=r"differs in overrides\); a sweep may change only"):
+            prepare(tiny(overrides={cell: (refused,)}), longer)
+    assert json.loads((longer / "sweep.json").read_text())["grid"]["overrides"] == {
+        cell: ["run.steps=1650"]
+    }
 
 
 def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -> None:

@@ -112,6 +112,23 @@ def remove_temporaries(folder: str | os.PathLike[str]) -> None:
             temporary.unlink(missing_ok=True)
 
 
-def is_finished(run: str | os.PathLike[str]) -> bool:
-    """Whether ``run`` holds a finished run (its ``summary.json``)."""
-    return (Path(run) / SUMMARY).is_file()
+def is_finished(run: str | os.PathLike[str], steps: int | None = None) -> bool:
+    """Whether ``run`` holds a finished run (its ``summary.json``), of at least ``steps``.
+
+    A summary that cannot be read counts as unfinished: the trainer that resumes the run says
+    what is wrong with it.
+    """
+    path = Path(run) / SUMMARY
+    if not path.is_file():
+        return False
+    if steps is None:
+        return True
+    try:
+        summary = read_json(path)
+    except (OSError, ValueError):
+        return False
+    return (
+        isinstance(summary, dict)
+        and isinstance(summary.get("steps"), int)
+        and (summary["steps"] >= steps)
+    )

@@ -2,8 +2,10 @@
 
 A sweep directory holds ``sweep.json`` (the grid and the seeds asked for) and one run directory
 per job, named ``<method>/<delay>/seed-<s>``. Running a sweep again skips the finished runs
-(those with a ``summary.json``) and resumes the others from their checkpoints, so a sweep killed
-at any moment loses at most each run's work since its last checkpoint.
+(those whose ``summary.json`` has the job's steps) and resumes the others from their
+checkpoints, so a sweep killed at any moment loses at most each run's work since its last
+checkpoint. A run given more steps since (a cell's ``run.steps`` override, say) goes on from its
+final checkpoint.
 
 The learned runs of one grid cell (its seeds) train together in one process, in lockstep
 (:func:`pmdc.experiments.train.train_seeds`): their networks run as one batched network, which
@@ -34,7 +36,7 @@ from pmdc.experiments.baseline import run_fixed_gains
 from pmdc.experiments.grids import (
     GRIDS as GRIDS,
 )  # re-exported: pmdc.experiments.sweep.GRIDS is public
-from pmdc.experiments.grids import MAX_SEEDS, RESUMABLE_CHANGES, Grid, Job
+from pmdc.experiments.grids import MAX_SEEDS, Grid, Job, refused_changes
 from pmdc.experiments.rundir import (
     LOCK,
     atomic_write_json,
@@ -66,7 +68,7 @@ def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
     from pmdc.experiments.train import train
 
     run = Path(root) / job.name
-    if is_finished(run):
+    if is_finished(run, job.steps):
         return Outcome(job.name, "skipped")
     (run / ERROR_FILE).unlink(missing_ok=True)  # an earlier failure is being retried
     start = time.perf_counter()
@@ -97,7 +99,7 @@ def run_pack(jobs: Sequence[Job], root: str | os.PathLike[str]) -> list[Outcome]
     outcomes = {
         job.name: Outcome(job.name, "skipped")
         for job, run in zip(jobs, runs, strict=True)
-        if is_finished(run)
+        if is_finished(run, job.steps)
     }
     pending = [(job, run) for job, run in zip(jobs, runs, strict=True) if job.name not in outcomes]
     for _, run in pending:
@@ -165,8 +167,9 @@ def pack_jobs(
 def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -> list[Job]:
     """Check ``out`` against ``grid`` and record the sweep; the jobs, before any work.
 
-    A sweep directory may be rerun with more seeds, never with another grid (its
-    ``checkpoint_every`` aside: :data:`~pmdc.experiments.grids.RESUMABLE_CHANGES`).
+    A sweep directory may be rerun with more seeds, or with more steps for any learned run,
+    never with another grid (its ``checkpoint_every`` aside:
+    :func:`~pmdc.experiments.grids.refused_changes`).
 
     Raises:
         ValueError: if ``out`` holds a sweep of another grid, or something that is not a sweep.
@@ -190,16 +193,12 @@ def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
         defaults = Grid(name=grid.name).as_dict()
         recorded = {**{key: defaults[key] for key in defaults if key not in saved["grid"]}}
         recorded.update(saved["grid"])
-        current = grid.as_dict()
-        changed = sorted(
-            key
-            for key in {*recorded, *current} - set(RESUMABLE_CHANGES)
-            if recorded.get(key) != current.get(key)
-        )
+        changed = refused_changes(Grid.from_dict(recorded, repr(str(record))), grid)
         if changed:
             raise ValueError(
                 f"out {str(out)!r} holds a sweep of another grid "
-                f"(differs in {', '.join(changed)}); use another directory"
+                f"(differs in {', '.join(changed)}); a sweep may change only its "
+                "checkpoint_every and give learned runs more steps; use another directory"
             )
         return saved
     if out.exists() and (
@@ -321,7 +320,7 @@ def _run_jobs(
     outcomes: dict[str, Outcome] = {}
     pending = []
     for job in jobs:
-        if is_finished(Path(root) / job.name):
+        if is_finished(Path(root) / job.name, job.steps):
             outcomes[job.name] = Outcome(job.name, "skipped")
             report(outcomes[job.name])
         else:

@@ -46,6 +46,9 @@ MAX_SEEDS = 1_000
 
 #: Grid settings a sweep may change between sessions: they do not alter what its runs learn.
 RESUMABLE_CHANGES = ("checkpoint_every",)
+#: Grid settings a sweep may change if they only give learned runs more steps (see
+#: :func:`refused_changes`).
+EXTENDING_CHANGES = ("steps", "overrides")
 
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
 #: A delay's or method's name is a directory name: letters, digits, ``.``, ``_`` and ``-``.
@@ -58,6 +61,11 @@ class Job:
 
     name: str
     config: RunConfig | FixedGainRunConfig
+
+    @property
+    def steps(self) -> int | None:
+        """The steps a learned job's run must have finished; ``None`` for a fixed-gain row."""
+        return self.config.steps if isinstance(self.config, RunConfig) else None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -251,6 +259,11 @@ class Grid:
                 jobs.append(Job(f"{method}/{delay}/seed-{seed}", config))
         return jobs
 
+    @property
+    def most_steps(self) -> int:
+        """The most steps a learned run of the grid takes (a cell's ``run.steps`` may add)."""
+        return max(job.config.steps for job in self.jobs(1) if isinstance(job.config, RunConfig))
+
     def label(self, name: str, default: str | None = None) -> str:
         """The report's heading for a delay or method name."""
         return self.labels.get(name, default if default is not None else name)
@@ -284,6 +297,37 @@ class Grid:
             return cls(**values)
         except (TypeError, ValueError) as error:
             raise ValueError(f"{origin}: {error}") from None
+
+
+def refused_changes(recorded: Grid, current: Grid) -> list[str]:
+    """The settings ``current`` changes in a sweep of ``recorded`` that its runs cannot resume.
+
+    A sweep may change its checkpoint interval, and it may give learned runs more steps (the
+    grid's ``steps``, or a cell's ``run.steps`` override): a finished run resumed with more
+    steps goes on from its final checkpoint as if it had trained straight
+    (:func:`pmdc.experiments.train.train`). Any other change to what a run does is refused.
+    """
+    old, new = recorded.as_dict(), current.as_dict()
+    changed = sorted(
+        key for key in {*old, *new} - set(RESUMABLE_CHANGES) if old.get(key) != new.get(key)
+    )
+    if not changed or not set(changed) <= set(EXTENDING_CHANGES):
+        return changed
+    before = {job.name: job.config for job in recorded.jobs(1)}
+    after = {job.name: job.config for job in current.jobs(1)}
+    if before.keys() != after.keys():
+        return changed
+    for name, config in before.items():
+        now = after[name]
+        if isinstance(config, RunConfig) and isinstance(now, RunConfig):
+            if now.steps < config.steps:
+                return changed
+            now = dataclasses.replace(
+                now, steps=config.steps, checkpoint_every=config.checkpoint_every
+            )
+        if now != config:
+            return changed
+    return []
 
 
 def pd_row(controller: str) -> str:

@@ -20,6 +20,7 @@ from pmdc.experiments.rundir import (
     EVALUATION,
     METRICS,
     SUMMARY,
+    is_finished,
     read_json,
 )
 from pmdc.experiments.sweep import ERROR_FILE, load_sweep
@@ -137,6 +138,8 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
         if (run / SUMMARY).is_file():
             problem = _damage(run, method) or ""
             status = "damaged" if problem else "finished"
+            if status == "finished" and not is_finished(run, job.steps):
+                status = "unfinished"  # given more steps since it finished
         elif (run / ERROR_FILE).is_file():
             status = "failed"
         elif (run / CONFIG).is_file():

@@ -30,6 +30,7 @@ from pmdc.experiments.report.tables import (
 from pmdc.experiments.rundir import (
     atomic_write_text,
 )
+from pmdc.experiments.train import RunConfig
 
 REPORT_FILE = "REPORT.md"
 
@@ -191,6 +192,17 @@ def _complete_seeds(runs: Sequence[Run]) -> str:
     return f"seed{'s' if len(complete) > 1 else ''} {named} complete"
 
 
+def _steps_per_run(grid: Grid) -> str:
+    """``80000 steps per learned run``, naming the cells whose ``run.steps`` differ."""
+    other = {
+        job.name.rsplit("/", 1)[0].replace("/", " at "): job.config.steps
+        for job in grid.jobs(1)
+        if isinstance(job.config, RunConfig) and job.config.steps != grid.steps
+    }
+    cells = "; ".join(f"{steps} for {cell}" for cell, steps in other.items())
+    return f"{grid.steps} steps per learned run" + (f" ({cells})" if cells else "")
+
+
 def _machine() -> str:
     model = platform.processor() or platform.machine()
     cpuinfo = Path("/proc/cpuinfo")
@@ -221,7 +233,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
     lines = [
         f"# Reproduction report: grid `{grid.name}`",
         "",
-        f"System `{grid.env_id}`, {grid.steps} steps per learned run, SAC preset `{grid.preset}`, "
+        f"System `{grid.env_id}`, {_steps_per_run(grid)}, SAC preset `{grid.preset}`, "
         f"{seeds} seeds, {grid.eval_episodes} evaluation episodes per run. "
         f"Machine: {_machine()}.",
         "",

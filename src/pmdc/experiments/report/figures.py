@@ -67,7 +67,7 @@ def figure_training(grid: Grid, cells: Cells, path: Path) -> bool:
     import matplotlib.pyplot as plt
 
     panels = [("pmdc", "pmdc-absp"), ("pmdc", "asac", "asac-no-age", "sac")]
-    edges = _step_bins(grid.steps)
+    edges = _step_bins(grid.most_steps)
     centres = (edges[:-1] + edges[1:]) / 2
     figure, axes = plt.subplots(
         2, len(grid.delays), figsize=(4.2 * len(grid.delays), 6.5), squeeze=False
