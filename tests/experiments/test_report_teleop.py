@@ -20,6 +20,8 @@ from pmdc.experiments.report.teleop import (
     table_against_classical,
     table_goal,
     table_setpoint,
+    table_training,
+    training_curve,
 )
 
 GRID = dataclasses.replace(
@@ -119,3 +121,32 @@ def test_the_tracking_error_is_split_at_the_setpoint(tmp_path: Path) -> None:
     assert table_setpoint(GRID, cells)[-1] == "| PD, buffer + extrapolation | – |"
     assert "| SAC | 10.0 / 20.0 |" in table_setpoint(GRID, cells)
     assert setpoint_errors(Run("sac", DELAY, 0, tmp_path / "none", "finished")) is None
+
+
+def _trained(method: str, seed: int, errors: list[float], steps: int = 800) -> Run:
+    """A finished run whose training episodes (100 steps each) tracked ``errors`` (m)."""
+    metrics = [
+        {"env_steps": str(100 * (k + 1)), "mean_tracking_error": str(error)}
+        for k, error in enumerate(errors)
+    ]
+    summary = {"eval_tracking_error": 0.1, "steps": steps}
+    return Run(method, DELAY, seed, Path("."), "finished", summary=summary, metrics=metrics)
+
+
+def test_the_training_curve_averages_the_episodes_ending_in_each_window() -> None:
+    run = _trained("sac", 0, [0.1, 0.3, 0.2, 0.2, 0.5])  # episodes end at 100, ..., 500
+    curve = training_curve(run, steps=800, windows=4)  # windows (0, 200], ..., (600, 800]
+    assert curve[:2] == pytest.approx([0.2, 0.2]) and curve[2] == pytest.approx(0.5)
+    assert np.isnan(curve[3])
+
+
+def test_the_training_table_shows_whether_a_curve_still_falls() -> None:
+    falling = [0.16, 0.15, 0.14, 0.13, 0.12, 0.11, 0.10, 0.08]
+    cells = Cells(
+        [*(_trained("sac", seed, falling) for seed in range(5)), _trained("pmdc", 0, [0.05] * 7)],
+        seeds=5,
+    )
+    rows = {row.split(" | ")[0].strip("| "): row for row in table_training(GRID, cells)[2:]}
+    assert rows["SAC"].endswith("| 160 | 150 | 140 | 130 | 120 | 110 | 100 | 80 | -20 |")
+    assert rows["PMDC (SBSP) (1/5 seeds)"].endswith("| 50 | 50 | – | – |")  # no 8th episode
+    assert table_training(GRID, Cells([], 5)) == []

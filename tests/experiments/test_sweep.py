@@ -258,7 +258,10 @@ def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
         "teleop-tracking",
         "teleop-against-classical",
         "teleop-goal",
+        "teleop-training",
         "teleop-setpoint",
     ]
+    assert "![teleop training curves](teleop_training.png)" in report
+    assert (tmp_path / "teleop_training.png").is_file()
     goal = report[report.index("<!-- pmdc:teleop-goal -->") :].splitlines()[3]
     assert goal.startswith("| teleop-90-130 | SAC |") and goal.endswith("| none |")

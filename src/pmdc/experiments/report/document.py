@@ -11,7 +11,12 @@ from pmdc.experiments.blocks import mark
 from pmdc.experiments.grids import Grid
 from pmdc.experiments.report import teleop
 from pmdc.experiments.report.collect import Cells, Run, collect
-from pmdc.experiments.report.figures import figure_training, figure_trajectories, figure_variance
+from pmdc.experiments.report.figures import (
+    figure_teleop_training,
+    figure_training,
+    figure_trajectories,
+    figure_variance,
+)
 from pmdc.experiments.report.published import PAPER_TABLE_I
 from pmdc.experiments.report.tables import (
     FAILED_EPISODE,
@@ -72,8 +77,11 @@ def _gains_section(grid: Grid, cells: Cells) -> list[str]:
     ]
 
 
-def _teleoperation_section(grid: Grid, cells: Cells) -> list[str]:
-    """The teleoperation layout's metrics, where the runs are of that layout."""
+def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
+    """The teleoperation layout's metrics, where the runs are of that layout.
+
+    ``curves``: whether ``teleop_training.png`` was drawn.
+    """
     table = table_teleoperation(grid, cells)
     if not table:
         return []
@@ -103,6 +111,20 @@ def _teleoperation_section(grid: Grid, cells: Cells) -> list[str]:
         "tracks best at each delay, and every learned method that meets the goal there:",
         "",
         *mark("teleop-goal", teleop.table_goal(grid, cells)),
+        "",
+        "### Training curves",
+        "",
+        "The training episodes' tracking error against the operator (mm, over each episode's "
+        "steps, the agent exploring), mean over seeds with a 95% band; the dashed line is the "
+        "best classical controller's interquartile error over its evaluation episodes:",
+        "",
+        "![teleop training curves](teleop_training.png)" if curves else "No curve yet.",
+        "",
+        f"The same curves in figures: the mean over seeds in each {100 / teleop.CURVE_WINDOWS:g}% "
+        "of the cell's steps (columns: where each window ends), and the change over the last "
+        "window (a curve still falling there has not flattened):",
+        "",
+        *mark("teleop-training", teleop.table_training(grid, cells)),
         "",
         *_setpoint_lines(grid, cells),
         "### Teleoperation metrics",
@@ -257,6 +279,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "fig3_training.png": figure_training,
         "fig3_trajectories.png": figure_trajectories,
         "fig2_variance.png": figure_variance,
+        "teleop_training.png": figure_teleop_training,
     }
     drawn = {name: make(grid, cells, directory / name) for name, make in figures.items()}
     paper, iqm = table_ii(grid, cells)
@@ -322,7 +345,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         *mark("table-ii-final-episode", table_ii_final_episode(grid, cells)),
         "",
         *_gains_section(grid, cells),
-        *_teleoperation_section(grid, cells),
+        *_teleoperation_section(grid, cells, drawn["teleop_training.png"]),
         "## Failed training episodes",
         "",
         f"Training episodes whose tracking error is over {FAILED_EPISODE:g}× their run's median, "

@@ -1,6 +1,7 @@
 """The report's figures (PNG): training curves, best trajectories, ensemble variance.
 
-Fig. 3 (a-f), Fig. 3 (g-i) and Fig. 2 of the paper, from the collected runs.
+Fig. 3 (a-f), Fig. 3 (g-i) and Fig. 2 of the paper, from the collected runs, and the teleop
+layout's training curves against the best classical controller.
 """
 
 from __future__ import annotations
@@ -14,8 +15,9 @@ import numpy as np
 from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.grids import Grid
 from pmdc.experiments.report.collect import Cells, Run
-from pmdc.experiments.report.statistics import pooled_reward
+from pmdc.experiments.report.statistics import iqm, pooled_reward
 from pmdc.experiments.report.tables import delay_label, method_label
+from pmdc.experiments.report.teleop import best_classical, tracking_by_seed
 from pmdc.experiments.rundir import (
     EVALUATION,
     atomic_path,
@@ -51,14 +53,15 @@ def _mean_band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(count >= 2, half, 0.0)
 
 
-def _fitted_limits(values: np.ndarray) -> tuple[float, float]:
+def _fitted_limits(values: np.ndarray, least: float = 1e-3) -> tuple[float, float]:
     """Y-limits around ``values`` (NaN ignored) with a quarter of their range spare each side.
 
-    The training curves' axes are fitted to the means, not to the bands: a band over two or three
-    seeds is wide (Student's t), and one seed's bad episodes would flatten every curve.
+    At least ``least`` is spare (in the values' unit). The training curves' axes are fitted to
+    the means, not to the bands: a band over two or three seeds is wide (Student's t), and one
+    seed's bad episodes would flatten every curve.
     """
     low, high = float(np.nanmin(values)), float(np.nanmax(values))
-    spare = max(0.25 * (high - low), 1e-3)
+    spare = max(0.25 * (high - low), least)
     return low - spare, high + spare
 
 
@@ -108,6 +111,57 @@ def figure_training(grid: Grid, cells: Cells, path: Path) -> bool:
     figure.suptitle(
         "Training curves: -tracking error per episode, mean over seeds, 95% band "
         "(axes fitted to the means)"
+    )
+    figure.tight_layout()
+    save_figure(figure, path)
+    return drawn
+
+
+def figure_teleop_training(grid: Grid, cells: Cells, path: Path) -> bool:
+    """Every learned method's training curve per teleop delay, with the best classical level.
+
+    The curve is the training episodes' tracking error against the operator (mm), mean over
+    seeds with a 95% band; the dashed line is the best classical controller's interquartile
+    tracking error over its evaluation episodes. False if no teleop run has finished.
+    """
+    import matplotlib.pyplot as plt
+
+    delays = [d for d in grid.delays if grid.spec(d).layout == "teleop"]
+    if not delays:
+        return False
+    edges = _step_bins(grid.most_steps)
+    centres = (edges[:-1] + edges[1:]) / 2
+    figure, axes = plt.subplots(1, len(delays), figsize=(4.2 * len(delays), 3.8), squeeze=False)
+    drawn = False
+    for axis, delay in zip(axes[0], delays, strict=True):
+        shown: list[np.ndarray] = []
+        for method in grid.methods:
+            runs = [run for run in cells.get(method, delay) if run.metrics]
+            if not runs:
+                continue
+            mean, half = _mean_band(-1000 * np.array([_curve(run, edges) for run in runs]))
+            label = f"{method_label(grid, method)} (n={len(runs)})"
+            colour = axis.plot(centres, mean, label=label)[0].get_color()
+            axis.fill_between(centres, mean - half, mean + half, color=colour, alpha=0.2)
+            shown.append(mean)
+            drawn = True
+        best = best_classical(grid, cells, delay)
+        if best is not None:
+            level = 1000 * iqm(list(tracking_by_seed(cells.get(best, delay)).values()))
+            axis.axhline(level, color="grey", linestyle="--", label=method_label(grid, best))
+            shown.append(np.array([level]))
+        if shown:
+            axis.set_ylim(*_fitted_limits(np.concatenate(shown), least=5.0))
+        axis.set_xlim(0, grid.most_steps)
+        axis.set_title(delay_label(grid, delay))
+        axis.set_xlabel("training steps")
+        axis.set_ylabel("tracking error (mm)")
+        axis.grid(alpha=0.3)
+        if axis.get_legend_handles_labels()[0]:
+            axis.legend(fontsize=7)
+    figure.suptitle(
+        "Training curves: tracking error against the operator per training episode, mean over "
+        "seeds, 95% band; dashed: the best classical controller (evaluation)"
     )
     figure.tight_layout()
     save_figure(figure, path)

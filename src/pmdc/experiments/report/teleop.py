@@ -10,6 +10,7 @@ tracks better than one of the controller's, and the exact Mann-Whitney p-value (
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -235,3 +236,54 @@ def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
             row.append(f"{ahead:.1f} / {following:.1f}{seeds}")
         rows.append(row)
     return markdown_table(["method", *delay_labels(grid, grid.delays)], rows) if recorded else []
+
+
+#: The training curves' table: each cell's steps in this many equal windows.
+CURVE_WINDOWS = 8
+
+
+def training_curve(run: Run, steps: int, windows: int = CURVE_WINDOWS) -> np.ndarray:
+    """The run's training episodes' mean tracking error (m), per window of steps they end in.
+
+    ``steps`` is cut into ``windows`` equal windows; NaN where no episode ends in one.
+    """
+    ends = np.array([float(row["env_steps"]) for row in run.metrics])
+    errors = np.array([float(row["mean_tracking_error"]) for row in run.metrics])
+    window = np.minimum((ends - 1) * windows // steps, windows - 1).astype(int)
+    return np.array(
+        [errors[window == k].mean() if np.any(window == k) else np.nan for k in range(windows)]
+    )
+
+
+def table_training(grid: Grid, cells: Cells) -> list[str]:
+    """The learned cells' training curves in figures: mean over seeds per window of steps (mm).
+
+    The last column is the change over the last window (last minus the one before): a curve
+    that still falls there has not flattened. [] before any learned teleop run has finished.
+    """
+    rows = []
+    for delay in grid.delays:
+        for method in (m for m in row_methods(grid) if not is_pd_row(m)):
+            runs = [run for run in cells.get(method, delay) if run.metrics]
+            if not runs or "eval_tracking_error" not in runs[0].summary:
+                continue
+            steps = max(int(run.summary["steps"]) for run in runs)
+            with warnings.catch_warnings():  # a window no episode ends in is NaN, not an error
+                warnings.simplefilter("ignore", RuntimeWarning)
+                curve = 1000 * np.nanmean([training_curve(run, steps) for run in runs], axis=0)
+            rows.append(
+                [
+                    method_label(grid, method) + cells.count(method, delay),
+                    delay_labels(grid, [delay])[0],
+                    f"{steps // 1000}k" if steps >= 1000 else f"{steps}",
+                    *(_millimetres(value) for value in curve),
+                    _millimetres(curve[-1] - curve[-2], "+"),
+                ]
+            )
+    windows = [f"{100 * (k + 1) / CURVE_WINDOWS:g}%" for k in range(CURVE_WINDOWS)]
+    header = ["method", "delay", "steps", *windows, "last change"]
+    return markdown_table(header, rows) if rows else []
+
+
+def _millimetres(value: float, sign: str = "") -> str:
+    return f"{value:{sign}.0f}" if np.isfinite(value) else "–"
