@@ -24,6 +24,7 @@ import numpy as np
 import pmdc
 from pmdc.experiments.baseline import FixedGainRunConfig
 from pmdc.experiments.evaluation import evaluation_seed
+from pmdc.experiments.predictive import PredictivePDRunConfig, replay
 from pmdc.experiments.report import collect
 from pmdc.experiments.report.collect import Cells
 from pmdc.experiments.report.tables import method_label
@@ -44,6 +45,20 @@ def render(env: Any, policy: Any, seed: int, label: str) -> tuple[list[np.ndarra
         env.close()
     error = 1000 * float(np.mean([s["tracking_error"] for s in steps if not s["settling"]]))
     return labelled(frames, f"{label}: {error:.0f} mm"), error
+
+
+def classical_policy(
+    config: Any, run: Path, summary: dict[str, Any], extra: dict[str, Any]
+) -> tuple[Any, Any]:
+    """A classical row's rendering environment and its tuned policy."""
+    if isinstance(config, PredictivePDRunConfig):
+        return replay(config, run, render_mode="rgb_array", **extra)
+    assert isinstance(config, FixedGainRunConfig)
+    env = pmdc.make_env(
+        config.env_id, delay=config.delay, render_mode="rgb_array", **extra, **config.env.kwargs()
+    )
+    action = env.unwrapped.gain_bounds.action_from_gains(summary["kp"], summary["kd"])
+    return env, lambda _: action
 
 
 def main() -> None:
@@ -75,14 +90,12 @@ def main() -> None:
 
     name = f"{classical}/{args.delay}/seed-{seed}"
     config = next(job.config for job in grid.jobs(seeds) if job.name == name)
-    assert isinstance(config, FixedGainRunConfig)
     summary = read_json(args.sweep / name / SUMMARY)
-    env = pmdc.make_env(
-        config.env_id, delay=config.delay, render_mode="rgb_array", **extra, **config.env.kwargs()
-    )
-    action = env.unwrapped.gain_bounds.action_from_gains(summary["kp"], summary["kd"])
     label = f"{method_label(grid, classical)} (Kp {summary['kp']:g}, Kd {summary['kd']:g})"
-    reference, reference_error = render(env, lambda _: action, episode, label)
+    if isinstance(config, PredictivePDRunConfig):
+        label = label[:-1] + f", lead {summary['lead_steps']:g})"
+    env, policy = classical_policy(config, args.sweep / name, summary, extra)
+    reference, reference_error = render(env, policy, episode, label)
 
     write_stacked([learned, reference], args.out, fps=env.metadata["render_fps"])
     print(f"episode: seed {seed}'s first held-out one (reset seed {episode}); clip {args.out}")

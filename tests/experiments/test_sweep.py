@@ -176,7 +176,7 @@ def test_a_sweep_gives_a_cell_more_steps(finished_sweep: Path, tmp_path: Path) -
         write_report(longer).read_text()
     )
     for refused in ("run.steps=1200", "sac.tau=0.01"):  # fewer steps, another learner
-        with pytest.raises(ValueError, match=r"differs in overrides\); a sweep may change only"):
+        with pytest.raises(ValueError, match=r"differs in overrides\); a sweep may grow"):
             prepare(tiny(overrides={cell: (refused,)}), longer)
     assert json.loads((longer / "sweep.json").read_text())["grid"]["overrides"] == {
         cell: ["run.steps=1650"]

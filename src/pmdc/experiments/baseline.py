@@ -15,7 +15,8 @@ import dataclasses
 import json
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -260,19 +261,33 @@ def run_fixed_gains(config: FixedGainRunConfig, out: str | os.PathLike[str]) -> 
         ValueError: for a directory that holds another run, or gains outside the bounds,
             before any episode runs.
     """
+    with reference_directory(config.as_dict(), out) as directory:
+        return _tune_and_evaluate(config, directory)
+
+
+@contextmanager
+def reference_directory(config: dict[str, Any], out: str | os.PathLike[str]) -> Iterator[Path]:
+    """The run directory of a reference row (no checkpoints), held while the block runs.
+
+    A directory that holds another configuration is refused; one killed before its
+    ``summary.json`` is done over. The configuration is written first.
+
+    Raises:
+        ValueError: for a directory that holds a different run, or one another process holds.
+    """
     out = checked_directory("out", out)
-    wanted = json.loads(json.dumps(config.as_dict()))  # tuples as JSON lists
+    wanted = json.loads(json.dumps(config))  # tuples as JSON lists
     if (out / CONFIG).exists() and read_json(out / CONFIG) != wanted:
         raise ValueError(f"out {str(out)!r} already holds a different run")
     out.mkdir(parents=True, exist_ok=True)
     with exclusive(out):
         remove_temporaries(out)
-        return _tune_and_evaluate(config, out, wanted)
+        atomic_write_json(out / CONFIG, wanted)
+        yield out
 
 
-def _tune_and_evaluate(config: FixedGainRunConfig, out: Path, wanted: Any) -> dict[str, Any]:
+def _tune_and_evaluate(config: FixedGainRunConfig, out: Path) -> dict[str, Any]:
     """The work of :func:`run_fixed_gains`, in a directory it holds."""
-    atomic_write_json(out / CONFIG, wanted)
     start = time.perf_counter()
     best = tune_fixed_gains(
         config.env_id,

@@ -37,6 +37,7 @@ from pmdc.experiments.grids import (
     GRIDS as GRIDS,
 )  # re-exported: pmdc.experiments.sweep.GRIDS is public
 from pmdc.experiments.grids import MAX_SEEDS, Grid, Job, refused_changes
+from pmdc.experiments.predictive import PredictivePDRunConfig, run_predictive_pd
 from pmdc.experiments.rundir import (
     LOCK,
     atomic_write_json,
@@ -75,6 +76,8 @@ def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
     try:
         if isinstance(job.config, RunConfig):
             train(job.config, run, resume=True, progress=False)
+        elif isinstance(job.config, PredictivePDRunConfig):
+            run_predictive_pd(job.config, run)
         else:
             run_fixed_gains(job.config, run)
     except Exception as error:
@@ -167,9 +170,9 @@ def pack_jobs(
 def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -> list[Job]:
     """Check ``out`` against ``grid`` and record the sweep; the jobs, before any work.
 
-    A sweep directory may be rerun with more seeds, or with more steps for any learned run,
-    never with another grid (its ``checkpoint_every`` aside:
-    :func:`~pmdc.experiments.grids.refused_changes`).
+    A sweep directory may be rerun with a grid grown since (more seeds, cells, reference rows,
+    or steps for learned runs), never with one that changes a run it has (its
+    ``checkpoint_every`` aside: :func:`~pmdc.experiments.grids.refused_changes`).
 
     Raises:
         ValueError: if ``out`` holds a sweep of another grid, or something that is not a sweep.
@@ -197,8 +200,9 @@ def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
         if changed:
             raise ValueError(
                 f"out {str(out)!r} holds a sweep of another grid "
-                f"(differs in {', '.join(changed)}); a sweep may change only its "
-                "checkpoint_every and give learned runs more steps; use another directory"
+                f"(differs in {', '.join(changed)}); a sweep may grow (more seeds, cells, "
+                "rows or steps) and change its checkpoint_every, never change a run it has; use "
+                "another directory"
             )
         return saved
     if out.exists() and (

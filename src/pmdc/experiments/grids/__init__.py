@@ -35,6 +35,7 @@ import pmdc
 from pmdc.delays import PRESETS, DelaySpec, parse_delay
 from pmdc.envs.teleop import CONTROLLERS
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, FixedGainRunConfig
+from pmdc.experiments.predictive import PredictivePDRunConfig
 from pmdc.experiments.settings import SystemConfig
 from pmdc.experiments.train import RunConfig
 from pmdc.learning.sac import SAC_PRESETS
@@ -44,11 +45,12 @@ from pmdc.validation import check_integer
 #: The most seeds a sweep may ask for (the paper ran 3, its grid here 5).
 MAX_SEEDS = 1_000
 
+#: The reference rows a grid's ``pd_controllers`` may name: the remote's classical rules, and
+#: the predictive PD (:mod:`pmdc.experiments.predictive`).
+PD_CONTROLLERS = (*CONTROLLERS, "predictive")
+
 #: Grid settings a sweep may change between sessions: they do not alter what its runs learn.
 RESUMABLE_CHANGES = ("checkpoint_every",)
-#: Grid settings a sweep may change if they only give learned runs more steps (see
-#: :func:`refused_changes`).
-EXTENDING_CHANGES = ("steps", "overrides")
 
 PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
 #: A delay's or method's name is a directory name: letters, digits, ``.``, ``_`` and ``-``.
@@ -60,7 +62,7 @@ class Job:
     """One run of a sweep: its directory name under the sweep and its configuration."""
 
     name: str
-    config: RunConfig | FixedGainRunConfig
+    config: RunConfig | FixedGainRunConfig | PredictivePDRunConfig
 
     @property
     def steps(self) -> int | None:
@@ -87,8 +89,9 @@ class Grid:
         pd_kd_grid: its Kd values.
         pd_tuning_episodes: its episodes per grid point.
         pd_controllers: the remote's classical rules (:data:`~pmdc.envs.teleop.CONTROLLERS`)
-            that get a fixed-gain PD row each: ``hold`` is the row ``pd``, any other the row
-            ``pd-<name>`` (``+`` written ``-``); rules other than ``hold`` need every delay in
+            that get a fixed-gain PD row each, and ``predictive`` for the predictive PD's row
+            (:mod:`pmdc.experiments.predictive`): ``hold`` is the row ``pd``, any other the row
+            ``pd-<name>`` (``+`` written ``-``); rows other than ``hold`` need every delay in
             the teleoperation layout.
         delay_specs: the specification of each delay name that is not a preset.
         env: the system's settings (:class:`~pmdc.experiments.settings.SystemConfig` fields)
@@ -165,10 +168,10 @@ class Grid:
         self.jobs(1)  # every run's configuration, checked before anything runs
 
     def _check_pd_controllers(self) -> None:
-        unknown = [name for name in self.pd_controllers if name not in CONTROLLERS]
+        unknown = [name for name in self.pd_controllers if name not in PD_CONTROLLERS]
         if unknown or not self.pd_controllers:
             raise ValueError(
-                f"pd_controllers must be a non-empty subset of {list(CONTROLLERS)}, got "
+                f"pd_controllers must be a non-empty subset of {list(PD_CONTROLLERS)}, got "
                 f"{list(self.pd_controllers)}"
             )
         repeated = sorted({c for c in self.pd_controllers if self.pd_controllers.count(c) > 1})
@@ -223,6 +226,19 @@ class Grid:
         for seed in range(seeds):
             for row, controller in self.pd_rows:
                 for delay in self.delays:
+                    if controller == "predictive":
+                        predictive = PredictivePDRunConfig(
+                            delay=self.spec(delay).text,
+                            seed=seed,
+                            env_id=self.env_id,
+                            kp_grid=self.pd_kp_grid,
+                            kd_grid=self.pd_kd_grid,
+                            tuning_episodes=self.pd_tuning_episodes,
+                            eval_episodes=self.eval_episodes,
+                            env=system,
+                        )
+                        jobs.append(Job(f"{row}/{delay}/seed-{seed}", predictive))
+                        continue
                     pd = FixedGainRunConfig(
                         delay=self.spec(delay).text,
                         seed=seed,
@@ -302,30 +318,26 @@ class Grid:
 def refused_changes(recorded: Grid, current: Grid) -> list[str]:
     """The settings ``current`` changes in a sweep of ``recorded`` that its runs cannot resume.
 
-    A sweep may change its checkpoint interval, and it may give learned runs more steps (the
-    grid's ``steps``, or a cell's ``run.steps`` override): a finished run resumed with more
-    steps goes on from its final checkpoint as if it had trained straight
-    (:func:`pmdc.experiments.train.train`). Any other change to what a run does is refused.
+    A sweep may grow between sessions: more cells or reference rows, and more steps for learned
+    runs (the grid's ``steps``, or a cell's ``run.steps`` override; a finished run resumed with
+    more steps goes on from its final checkpoint as if it had trained straight,
+    :func:`pmdc.experiments.train.train`). It may change its checkpoint interval. A change to
+    any run it has is refused: every setting that differs is named.
     """
     old, new = recorded.as_dict(), current.as_dict()
     changed = sorted(
         key for key in {*old, *new} - set(RESUMABLE_CHANGES) if old.get(key) != new.get(key)
     )
-    if not changed or not set(changed) <= set(EXTENDING_CHANGES):
-        return changed
-    before = {job.name: job.config for job in recorded.jobs(1)}
     after = {job.name: job.config for job in current.jobs(1)}
-    if before.keys() != after.keys():
-        return changed
-    for name, config in before.items():
-        now = after[name]
-        if isinstance(config, RunConfig) and isinstance(now, RunConfig):
-            if now.steps < config.steps:
+    for job in recorded.jobs(1):
+        now = after.get(job.name)
+        if isinstance(job.config, RunConfig) and isinstance(now, RunConfig):
+            if now.steps < job.config.steps:
                 return changed
             now = dataclasses.replace(
-                now, steps=config.steps, checkpoint_every=config.checkpoint_every
+                now, steps=job.config.steps, checkpoint_every=job.config.checkpoint_every
             )
-        if now != config:
+        if now != job.config:
             return changed
     return []
 

@@ -41,6 +41,7 @@ LABELS = {
     "pd-extrapolation": "PD, extrapolation",
     "pd-buffer": "PD, playout buffer",
     "pd-buffer-extrapolation": "PD, buffer + extrapolation",
+    "pd-predictive": "predictive PD (ensemble, buffer)",
 }
 
 

@@ -1,0 +1,117 @@
+"""The predictive PD's reference row: learnt, tuned, evaluated, replayable, and in a grid."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from pmdc.experiments.evaluation import evaluate
+from pmdc.experiments.grids import GRIDS, refused_changes
+from pmdc.experiments.predictive import PredictivePDRunConfig, replay, run_predictive_pd
+from pmdc.experiments.settings import SystemConfig
+from pmdc.experiments.sweep import prepare
+
+POINT_MASS = "pmdc/LocalRemotePointMass-v0"
+
+
+def _config(**changes: object) -> PredictivePDRunConfig:
+    settings: dict[str, object] = {
+        "env_id": POINT_MASS,
+        "delay": "teleop-90-130",
+        "learn_steps": 1_100,  # past the ensemble's start (1,000 transitions)
+        "kp_grid": (30.0, 60.0),
+        "kd_grid": (0.0,),
+        "lead_grid": (0.0, 4.0),
+        "tuning_episodes": 1,
+        "eval_episodes": 2,
+        "env": SystemConfig(operator="human", observation="scene"),
+    }
+    return PredictivePDRunConfig(**{**settings, **changes})  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def finished_row(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("row") / "pd-predictive"
+    run_predictive_pd(_config(), out)
+    return out
+
+
+def test_a_row_is_tuned_on_its_grids_and_replays_its_own_evaluation(finished_row: Path) -> None:
+    summary = json.loads((finished_row / "summary.json").read_text())
+    assert summary["kp"] in (30.0, 60.0) and summary["kd"] == 0.0
+    assert summary["lead_steps"] in (0.0, 4.0)
+    assert summary["tuning_error"] <= summary["tuning_error_without_lead"]
+    assert summary["model_loss"] > 0 and summary["learn_steps"] == 1_100
+    saved = json.loads((finished_row / "config.json").read_text())
+    assert saved["method"] == "pd-predictive"
+    assert saved["env"]["command"] == "gains+setpoint" and saved["env"]["controller"] == "buffer"
+    env, policy = replay(_config(), finished_row)
+    try:
+        again = evaluate(env, policy, 2, seed=0)
+    finally:
+        env.close()
+    assert again.summary()["eval_tracking_error"] == summary["eval_tracking_error"]
+
+
+def test_a_row_without_its_ensemble_cannot_be_replayed(finished_row: Path, tmp_path: Path) -> None:
+    untrained = tmp_path / "untrained"
+    untrained.mkdir()
+    for name in ("config.json", "summary.json"):
+        (untrained / name).write_bytes((finished_row / name).read_bytes())
+    with pytest.raises(
+        ValueError, match=r"is not a finished predictive PD row \(it lacks ensemble"
+    ):
+        replay(_config(), untrained)
+
+
+def test_a_directory_of_another_row_is_refused(finished_row: Path) -> None:
+    before = (finished_row / "summary.json").read_text()
+    with pytest.raises(ValueError, match="already holds a different run"):
+        run_predictive_pd(_config(seed=1), finished_row)
+    assert (finished_row / "summary.json").read_text() == before
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"delay": "paper-90-130"}, "delay must be in the teleoperation layout"),
+        ({"lead_grid": (0.0, -2.0)}, r"lead_grid must hold numbers >= 0, got \[0.0, -2.0\]"),
+        ({"kp_grid": (30.0, 90.0)}, r"kp must be in \[0, 60\], got 90.0"),
+        ({"kd_grid": ()}, r"kd_grid must be non-empty, got \[\]"),
+        ({"learn_steps": 0}, "learn_steps must be an integer >= 1, got 0"),
+    ],
+)
+def test_bad_settings_are_refused_before_any_file(
+    changes: dict[str, object], message: str, tmp_path: Path
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        run_predictive_pd(_config(**changes), tmp_path / "row")
+    assert not (tmp_path / "row").exists()
+
+
+def test_a_grid_gets_a_predictive_row_per_delay_and_seed() -> None:
+    grid = dataclasses.replace(GRIDS["teleop"], pd_controllers=("hold", "predictive"))
+    rows = [job for job in grid.jobs(2) if job.name.startswith("pd-predictive/")]
+    assert [job.name for job in rows[:2]] == [
+        "pd-predictive/teleop-90-130/seed-0",
+        "pd-predictive/teleop-170-210/seed-0",
+    ]
+    assert len(rows) == 8 and all(isinstance(job.config, PredictivePDRunConfig) for job in rows)
+    assert {job.config.env.operator for job in rows} == {"human"}
+    with pytest.raises(ValueError, match="pd_controllers predictive need the teleoperation"):
+        dataclasses.replace(GRIDS["paper"], pd_controllers=("hold", "predictive"))
+
+
+def test_a_sweep_may_gain_rows_but_not_change_or_lose_one(tmp_path: Path) -> None:
+    teleop = GRIDS["teleop"]
+    grown = dataclasses.replace(teleop, pd_controllers=(*teleop.pd_controllers, "predictive"))
+    assert refused_changes(teleop, grown) == []
+    assert refused_changes(grown, teleop) == ["pd_controllers"]
+    assert refused_changes(teleop, dataclasses.replace(teleop, pd_tuning_episodes=3)) == [
+        "pd_tuning_episodes"
+    ]
+    prepare(teleop, tmp_path)
+    assert len(prepare(grown, tmp_path)) == len(teleop.jobs()) + 20
+    with pytest.raises(ValueError, match=r"differs in pd_controllers\); a sweep may grow"):
+        prepare(teleop, tmp_path)
