@@ -94,7 +94,10 @@ def main() -> None:
     label = f"{method_label(grid, classical)} (Kp {summary['kp']:g}, Kd {summary['kd']:g})"
     if isinstance(config, PredictivePDRunConfig):
         label = label[:-1] + f", lead {summary['lead_steps']:g})"
-    env, policy = classical_policy(config, args.sweep / name, summary, extra)
+    try:
+        env, policy = classical_policy(config, args.sweep / name, summary, extra)
+    except ValueError as error:  # a published copy keeps no ensemble to replay
+        parser.error(f"{error}; make the clip from the sweep's own directory")
     reference, reference_error = render(env, policy, episode, label)
 
     write_stacked([learned, reference], args.out, fps=env.metadata["render_fps"])

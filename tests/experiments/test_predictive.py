@@ -9,6 +9,7 @@ import pytest
 from pmdc.experiments.evaluation import evaluate
 from pmdc.experiments.grids import GRIDS, refused_changes
 from pmdc.experiments.predictive import PredictivePDRunConfig, replay, run_predictive_pd
+from pmdc.experiments.runs import load_run
 from pmdc.experiments.settings import SystemConfig
 from pmdc.experiments.sweep import prepare
 
@@ -54,6 +55,11 @@ def test_a_row_is_tuned_on_its_grids_and_replays_its_own_evaluation(finished_row
     assert again.summary()["eval_tracking_error"] == summary["eval_tracking_error"]
 
 
+def test_a_row_is_not_taken_for_a_learned_run(finished_row: Path) -> None:
+    with pytest.raises(ValueError, match=r"not a learned run's \(a PD reference row\?\)"):
+        load_run(finished_row)
+
+
 def test_a_row_without_its_ensemble_cannot_be_replayed(finished_row: Path, tmp_path: Path) -> None:
     untrained = tmp_path / "untrained"
     untrained.mkdir()
@@ -80,6 +86,7 @@ def test_a_directory_of_another_row_is_refused(finished_row: Path) -> None:
         ({"kp_grid": (30.0, 90.0)}, r"kp must be in \[0, 60\], got 90.0"),
         ({"kd_grid": ()}, r"kd_grid must be non-empty, got \[\]"),
         ({"learn_steps": 0}, "learn_steps must be an integer >= 1, got 0"),
+        ({"delay": "preset=teleop-90-130 action_loss=0.05"}, "needs a constant, lossless action"),
     ],
 )
 def test_bad_settings_are_refused_before_any_file(
@@ -104,8 +111,11 @@ def test_a_grid_gets_a_predictive_row_per_delay_and_seed() -> None:
 
 
 def test_a_sweep_may_gain_rows_but_not_change_or_lose_one(tmp_path: Path) -> None:
-    teleop = GRIDS["teleop"]
-    grown = dataclasses.replace(teleop, pd_controllers=(*teleop.pd_controllers, "predictive"))
+    grown = GRIDS["teleop"]
+    assert "predictive" in grown.pd_controllers
+    teleop = dataclasses.replace(
+        grown, pd_controllers=tuple(c for c in grown.pd_controllers if c != "predictive")
+    )
     assert refused_changes(teleop, grown) == []
     assert refused_changes(grown, teleop) == ["pd_controllers"]
     assert refused_changes(teleop, dataclasses.replace(teleop, pd_tuning_episodes=3)) == [

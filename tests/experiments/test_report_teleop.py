@@ -142,11 +142,31 @@ def test_the_training_curve_averages_the_episodes_ending_in_each_window() -> Non
 
 def test_the_training_table_shows_whether_a_curve_still_falls() -> None:
     falling = [0.16, 0.15, 0.14, 0.13, 0.12, 0.11, 0.10, 0.08]
-    cells = Cells(
-        [*(_trained("sac", seed, falling) for seed in range(5)), _trained("pmdc", 0, [0.05] * 7)],
-        seeds=5,
-    )
-    rows = {row.split(" | ")[0].strip("| "): row for row in table_training(GRID, cells)[2:]}
-    assert rows["SAC"].endswith("| 160 | 150 | 140 | 130 | 120 | 110 | 100 | 80 | -20 |")
-    assert rows["PMDC (SBSP) (1/5 seeds)"].endswith("| 50 | 50 | – | – |")  # no 8th episode
+    learned = [
+        *(_trained("sac", seed, falling) for seed in range(5)),
+        _trained("pmdc", 0, [0.05] * 7),
+    ]
+    rows = {
+        row.split(" | ")[0].strip("| "): row for row in table_training(GRID, Cells(learned, 5))[2:]
+    }
+    assert rows["SAC"].endswith("| 160 | 150 | 140 | 130 | 120 | 110 | 100 | 80 | -20 | – |")
+    assert rows["PMDC (SBSP) (1/5 seeds)"].endswith("| 50 | 50 | – | – | – |")  # no 8th episode
+    # The classical level over every step, settling included (eval_reward_mean), not over the
+    # operator's steps (eval_tracking_error) as the tables have it.
+    pd = [
+        Run(
+            "pd",
+            DELAY,
+            seed,
+            Path("."),
+            "finished",
+            summary={"eval_tracking_error": 0.1, "eval_reward_mean": -0.07},
+        )
+        for seed in range(5)
+    ]
+    rows = {
+        row.split(" | ")[0].strip("| "): row
+        for row in table_training(GRID, Cells([*learned, *pd], 5))[2:]
+    }
+    assert rows["SAC"].endswith("| -20 | 70 |")
     assert table_training(GRID, Cells([], 5)) == []

@@ -47,14 +47,11 @@ def _serve(connection: Connection, make_kwargs: dict[str, Any]) -> None:
     """The environment process: build the environment, then answer requests until told to stop."""
     import signal
 
-    import torch
+    from pmdc.learning.nets import fast_cpu_settings
 
     # Ctrl-C reaches the whole process group: the learner handles it and closes this process.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    torch.set_num_threads(
-        1
-    )  # as pmdc.experiments.train: one intra-op thread is the fast setting here
-    torch.set_flush_denormal(True)
+    fast_cpu_settings()
     env = None
     try:
         env = make_env(**make_kwargs)

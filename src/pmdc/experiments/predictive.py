@@ -45,6 +45,8 @@ from pmdc.experiments.rundir import (
 )
 from pmdc.experiments.settings import PMDCConfig, SystemConfig
 from pmdc.learning.dynamics import EnsembleDynamics
+from pmdc.learning.nets import fast_cpu_settings
+from pmdc.make import check_method_delay
 from pmdc.validation import check_integer, check_seed
 
 #: The row's name in a sweep and its ``config.json``'s method.
@@ -72,6 +74,7 @@ class PredictivePDRunConfig:
         offset_noise: the exploring offset's standard deviation, a share of the bound.
         env: the system's settings; the row itself sets ``command="gains+setpoint"`` and
             ``controller="buffer"``.
+        pmdc: the ensemble's settings and training schedule (those of a learned PMDC run).
     """
 
     delay: str = "teleop-90-130"
@@ -85,15 +88,16 @@ class PredictivePDRunConfig:
     learn_steps: int = 20_000
     offset_noise: float = 0.1
     env: SystemConfig = field(default_factory=SystemConfig)
+    pmdc: PMDCConfig = field(default_factory=PMDCConfig)
 
     def __post_init__(self) -> None:
         spec = parse_delay(self.delay)
-        spec.distributions(self.env.control_period_ms)
         if spec.layout != "teleop":
             raise ValueError(
                 f"delay must be in the teleoperation layout for a predictive PD (its setpoint "
                 f"crosses the link), got {self.delay!r}"
             )
+        check_method_delay("pmdc", spec, self.env.control_period_ms, "buffer")
         object.__setattr__(self, "delay", spec.text)
         env = dataclasses.replace(self.env, command="gains+setpoint", controller="buffer")
         object.__setattr__(self, "env", env)
@@ -125,6 +129,7 @@ def run_predictive_pd(config: PredictivePDRunConfig, out: str | os.PathLike[str]
     Raises:
         ValueError: for a directory that holds another run, before any step runs.
     """
+    fast_cpu_settings()
     env = _make_env(config)
     try:
         with reference_directory(config.as_dict(), out) as directory:
@@ -180,7 +185,7 @@ def _make_env(config: PredictivePDRunConfig, **env_kwargs: Any) -> PredictiveDel
         delay=config.delay,
         method="pmdc",
         seed=config.seed,
-        pmdc_kwargs=PMDCConfig().kwargs(),
+        pmdc_kwargs=config.pmdc.kwargs(),
         **env_kwargs,
         **config.env.kwargs(),
     )

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from pmdc.delays import DelaySpec, parse_delay
+from pmdc.experiments.grids import is_pd_row
 from pmdc.experiments.rundir import CHECKPOINT, CONFIG, SUMMARY, read_json
 from pmdc.experiments.settings import PMDCConfig, SystemConfig
 from pmdc.experiments.train import RunConfig, _load_checkpoint
@@ -36,8 +37,8 @@ def config_from_dict(saved: dict[str, Any]) -> RunConfig:
     """
     sections = {"env", "sac", "pmdc"}
     own = {f.name for f in dataclasses.fields(RunConfig)} - sections
-    if not isinstance(saved, dict) or saved.get("method") == "pd" or "method" not in saved:
-        raise ValueError("the configuration is not a learned run's (a fixed-gain PD run?)")
+    if not isinstance(saved, dict) or "method" not in saved or is_pd_row(str(saved["method"])):
+        raise ValueError("the configuration is not a learned run's (a PD reference row?)")
     unknown = sorted(set(saved) - own - sections)
     if unknown:
         raise ValueError(f"the configuration has settings no run has: {', '.join(unknown)}")

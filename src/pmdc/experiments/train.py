@@ -63,6 +63,7 @@ from pmdc.experiments.settings import (
     parse_assignment,
     setting_keys,
 )
+from pmdc.learning.nets import fast_cpu_settings
 from pmdc.learning.sac import SAC_PRESETS, SACConfig
 from pmdc.make import METHODS, check_method_delay, make_env
 from pmdc.numbers_csv import is_number
@@ -391,8 +392,7 @@ def _train_held(
             summaries[index] = finished
     failures: dict[int, BaseException] = {}
     if pending:
-        torch.set_num_threads(1)  # measured here: 2 intra-op threads are ~6x slower on these nets
-        torch.set_flush_denormal(True)  # tiny Adam moments turn denormal: ~20% of an update's time
+        fast_cpu_settings()
         envs: list[Any] = []
         try:
             for _, config, _, _ in pending:  # before the first write: a failure writes nothing

@@ -18,6 +18,18 @@ import torch
 from torch import nn
 from torch.optim.adam import adam
 
+
+def fast_cpu_settings() -> None:
+    """The process's PyTorch settings for these small networks on a CPU, set once per process.
+
+    One intra-op thread (measured here: 2 are about 6x slower on these networks; independent
+    runs go in parallel processes instead), and denormals flushed to zero (tiny Adam moments
+    turn denormal: about 20% of an update's time).
+    """
+    torch.set_num_threads(1)
+    torch.set_flush_denormal(True)
+
+
 #: Adam's defaults (Kingma & Ba, 2015; PyTorch's and SB3's).
 BETAS, EPS = (0.9, 0.999), 1e-8
 

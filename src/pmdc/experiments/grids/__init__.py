@@ -66,7 +66,7 @@ class Job:
 
     @property
     def steps(self) -> int | None:
-        """The steps a learned job's run must have finished; ``None`` for a fixed-gain row."""
+        """The steps a learned job's run must have finished; ``None`` for a reference row."""
         return self.config.steps if isinstance(self.config, RunConfig) else None
 
 
@@ -328,17 +328,17 @@ def refused_changes(recorded: Grid, current: Grid) -> list[str]:
     changed = sorted(
         key for key in {*old, *new} - set(RESUMABLE_CHANGES) if old.get(key) != new.get(key)
     )
-    after = {job.name: job.config for job in current.jobs(1)}
+    after = {job.name: job.config for job in current.jobs(1)}  # seeds differ in their seed only
     for job in recorded.jobs(1):
         now = after.get(job.name)
         if isinstance(job.config, RunConfig) and isinstance(now, RunConfig):
             if now.steps < job.config.steps:
-                return changed
+                return changed or ["steps"]
             now = dataclasses.replace(
                 now, steps=job.config.steps, checkpoint_every=job.config.checkpoint_every
             )
         if now != job.config:
-            return changed
+            return changed or [f"the run {job.name}"]
     return []
 
 

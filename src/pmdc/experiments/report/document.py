@@ -56,6 +56,7 @@ BLOCKS = (
     "teleop-tracking",
     "teleop-against-classical",
     "teleop-goal",
+    "teleop-training",
     "teleop-setpoint",
 )
 
@@ -114,15 +115,18 @@ def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
         "",
         "### Training curves",
         "",
-        "The training episodes' tracking error against the operator (mm, over each episode's "
-        "steps, the agent exploring), mean over seeds with a 95% band; the dashed line is the "
-        "best classical controller's interquartile error over its evaluation episodes:",
+        "The training episodes' tracking error against the operator (mm, the agent exploring), "
+        "mean over seeds with a 95% band; the dashed line is the best classical controller's "
+        "interquartile error over its evaluation episodes. Both are over every step of an "
+        "episode, the settling steps after the operator's included, so they sit below the "
+        "tables' figures, which are over the operator's steps alone:",
         "",
         "![teleop training curves](teleop_training.png)" if curves else "No curve yet.",
         "",
         f"The same curves in figures: the mean over seeds in each {100 / teleop.CURVE_WINDOWS:g}% "
-        "of the cell's steps (columns: where each window ends), and the change over the last "
-        "window (a curve still falling there has not flattened):",
+        "of the cell's steps (columns: where each window ends), the change over the last "
+        "window (a curve still falling there has not flattened), and the best classical "
+        "controller's level on the same footing:",
         "",
         *mark("teleop-training", teleop.table_training(grid, cells)),
         "",

@@ -15,9 +15,9 @@ import numpy as np
 from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.grids import Grid
 from pmdc.experiments.report.collect import Cells, Run
-from pmdc.experiments.report.statistics import iqm, pooled_reward
+from pmdc.experiments.report.statistics import pooled_reward
 from pmdc.experiments.report.tables import delay_label, method_label
-from pmdc.experiments.report.teleop import best_classical, tracking_by_seed
+from pmdc.experiments.report.teleop import all_steps_level, best_classical
 from pmdc.experiments.rundir import (
     EVALUATION,
     atomic_path,
@@ -120,9 +120,10 @@ def figure_training(grid: Grid, cells: Cells, path: Path) -> bool:
 def figure_teleop_training(grid: Grid, cells: Cells, path: Path) -> bool:
     """Every learned method's training curve per teleop delay, with the best classical level.
 
-    The curve is the training episodes' tracking error against the operator (mm), mean over
-    seeds with a 95% band; the dashed line is the best classical controller's interquartile
-    tracking error over its evaluation episodes. False if no teleop run has finished.
+    The curve is the training episodes' tracking error against the operator (mm, over every
+    step, the settling steps included), mean over seeds with a 95% band; the dashed line is the
+    best classical controller's on the same footing (:func:`~pmdc.experiments.report.teleop.
+    all_steps_level`). False if no teleop run has finished.
     """
     import matplotlib.pyplot as plt
 
@@ -145,11 +146,10 @@ def figure_teleop_training(grid: Grid, cells: Cells, path: Path) -> bool:
             axis.fill_between(centres, mean - half, mean + half, color=colour, alpha=0.2)
             shown.append(mean)
             drawn = True
-        best = best_classical(grid, cells, delay)
-        if best is not None:
-            level = 1000 * iqm(list(tracking_by_seed(cells.get(best, delay)).values()))
-            axis.axhline(level, color="grey", linestyle="--", label=method_label(grid, best))
-            shown.append(np.array([level]))
+        best, level = best_classical(grid, cells, delay), all_steps_level(grid, cells, delay)
+        if best is not None and level is not None:
+            axis.axhline(1000 * level, color="grey", linestyle="--", label=method_label(grid, best))
+            shown.append(np.array([1000 * level]))
         if shown:
             axis.set_ylim(*_fitted_limits(np.concatenate(shown), least=5.0))
         axis.set_xlim(0, grid.most_steps)

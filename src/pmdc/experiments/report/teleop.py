@@ -257,14 +257,29 @@ def training_curve(run: Run, steps: int, windows: int = CURVE_WINDOWS) -> np.nda
     )
 
 
+def all_steps_level(grid: Grid, cells: Cells, delay: str) -> float | None:
+    """The best classical controller's tracking error (m) over every evaluation step, or None.
+
+    Settling steps included, as a training episode's ``mean_tracking_error`` has them: the level
+    its curve is drawn against. The interquartile mean over seeds of ``-eval_reward_mean``.
+    """
+    best = best_classical(grid, cells, delay)
+    if best is None:
+        return None
+    return iqm([-float(run.summary["eval_reward_mean"]) for run in cells.get(best, delay)])
+
+
 def table_training(grid: Grid, cells: Cells) -> list[str]:
     """The learned cells' training curves in figures: mean over seeds per window of steps (mm).
 
-    The last column is the change over the last window (last minus the one before): a curve
-    that still falls there has not flattened. [] before any learned teleop run has finished.
+    The column after the windows is the change over the last window (last minus the one
+    before): a curve that still falls there has not flattened. The last is the best classical
+    controller's level on the same footing (:func:`all_steps_level`). [] before any learned
+    teleop run has finished.
     """
     rows = []
     for delay in grid.delays:
+        level = all_steps_level(grid, cells, delay)
         for method in (m for m in row_methods(grid) if not is_pd_row(m)):
             runs = [run for run in cells.get(method, delay) if run.metrics]
             if not runs or "eval_tracking_error" not in runs[0].summary:
@@ -280,10 +295,11 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
                     f"{steps // 1000}k" if steps >= 1000 else f"{steps}",
                     *(_millimetres(value) for value in curve),
                     _millimetres(curve[-1] - curve[-2], "+"),
+                    "–" if level is None else _millimetres(1000 * level),
                 ]
             )
     windows = [f"{100 * (k + 1) / CURVE_WINDOWS:g}%" for k in range(CURVE_WINDOWS)]
-    header = ["method", "delay", "steps", *windows, "last change"]
+    header = ["method", "delay", "steps", *windows, "last change", "best classical"]
     return markdown_table(header, rows) if rows else []
 
 
