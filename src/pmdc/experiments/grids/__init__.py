@@ -226,31 +226,8 @@ class Grid:
         for seed in range(seeds):
             for row, controller in self.pd_rows:
                 for delay in self.delays:
-                    if controller == "predictive":
-                        predictive = PredictivePDRunConfig(
-                            delay=self.spec(delay).text,
-                            seed=seed,
-                            env_id=self.env_id,
-                            kp_grid=self.pd_kp_grid,
-                            kd_grid=self.pd_kd_grid,
-                            tuning_episodes=self.pd_tuning_episodes,
-                            eval_episodes=self.eval_episodes,
-                            env=system,
-                        )
-                        jobs.append(Job(f"{row}/{delay}/seed-{seed}", predictive))
-                        continue
-                    pd = FixedGainRunConfig(
-                        delay=self.spec(delay).text,
-                        seed=seed,
-                        env_id=self.env_id,
-                        kp_grid=self.pd_kp_grid,
-                        kd_grid=self.pd_kd_grid,
-                        tuning_episodes=self.pd_tuning_episodes,
-                        eval_episodes=self.eval_episodes,
-                        # A fixed-gain row commands its gains alone, whatever the learners do.
-                        env=dataclasses.replace(system, controller=controller, command="gains"),
-                    )
-                    jobs.append(Job(f"{row}/{delay}/seed-{seed}", pd))
+                    reference = self._reference_row(controller, delay, seed, system)
+                    jobs.append(Job(f"{row}/{delay}/seed-{seed}", reference))
             cells = [(method, delay) for delay in self.delays for method in self.methods]
             if self.delay_free_reference:
                 cells.append((self.methods[0], "none"))
@@ -274,6 +251,25 @@ class Grid:
                 )
                 jobs.append(Job(f"{method}/{delay}/seed-{seed}", config))
         return jobs
+
+    def _reference_row(
+        self, controller: str, delay: str, seed: int, system: SystemConfig
+    ) -> FixedGainRunConfig | PredictivePDRunConfig:
+        """The reference row of ``controller`` (:data:`PD_CONTROLLERS`) at ``delay``."""
+        tuning: dict[str, Any] = {
+            "delay": self.spec(delay).text,
+            "seed": seed,
+            "env_id": self.env_id,
+            "kp_grid": self.pd_kp_grid,
+            "kd_grid": self.pd_kd_grid,
+            "tuning_episodes": self.pd_tuning_episodes,
+            "eval_episodes": self.eval_episodes,
+        }
+        if controller == "predictive":
+            return PredictivePDRunConfig(**tuning, env=system)
+        # A fixed-gain row commands its gains alone, whatever the learners do.
+        fixed = dataclasses.replace(system, controller=controller, command="gains")
+        return FixedGainRunConfig(**tuning, env=fixed)
 
     @property
     def most_steps(self) -> int:

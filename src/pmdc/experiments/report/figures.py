@@ -65,6 +65,19 @@ def _fitted_limits(values: np.ndarray, least: float = 1e-3) -> tuple[float, floa
     return low - spare, high + spare
 
 
+def _finish_training_axis(
+    axis: Any, shown: list[np.ndarray], ylabel: str, least: float = 1e-3
+) -> None:
+    """Label a training-curve panel and fit its y-axis to the curves ``shown``."""
+    if shown:
+        axis.set_ylim(*_fitted_limits(np.concatenate(shown), least))
+    axis.set_xlabel("training steps")
+    axis.set_ylabel(ylabel)
+    axis.grid(alpha=0.3)
+    if axis.get_legend_handles_labels()[0]:
+        axis.legend(fontsize=7)
+
+
 def figure_training(grid: Grid, cells: Cells, path: Path) -> bool:
     """Fig. 3 (a–c) SBSP vs ABSP and (d–f) PMDC vs A-SAC vs SAC, per delay; False if empty."""
     import matplotlib.pyplot as plt
@@ -101,13 +114,7 @@ def figure_training(grid: Grid, cells: Cells, path: Path) -> bool:
                 level = pooled_reward(pd)[0]
                 axis.axhline(level, color="grey", linestyle="--", label=method_label(grid, "pd"))
                 shown.append(np.array([level]))
-            if shown:
-                axis.set_ylim(*_fitted_limits(np.concatenate(shown)))
-            axis.set_xlabel("training steps")
-            axis.set_ylabel("reward per step (m)")
-            axis.grid(alpha=0.3)
-            if axis.get_legend_handles_labels()[0]:
-                axis.legend(fontsize=7)
+            _finish_training_axis(axis, shown, "reward per step (m)")
     figure.suptitle(
         "Training curves: -tracking error per episode, mean over seeds, 95% band "
         "(axes fitted to the means)"
@@ -150,18 +157,12 @@ def figure_teleop_training(grid: Grid, cells: Cells, path: Path) -> bool:
         if best is not None and level is not None:
             axis.axhline(1000 * level, color="grey", linestyle="--", label=method_label(grid, best))
             shown.append(np.array([1000 * level]))
-        if shown:
-            axis.set_ylim(*_fitted_limits(np.concatenate(shown), least=5.0))
         axis.set_xlim(0, grid.most_steps)
         axis.set_title(delay_label(grid, delay))
-        axis.set_xlabel("training steps")
-        axis.set_ylabel("tracking error (mm)")
-        axis.grid(alpha=0.3)
-        if axis.get_legend_handles_labels()[0]:
-            axis.legend(fontsize=7)
+        _finish_training_axis(axis, shown, "tracking error (mm)", least=5.0)
     figure.suptitle(
-        "Training curves: tracking error against the operator per training episode, mean over "
-        "seeds, 95% band; dashed: the best classical controller (evaluation)"
+        "Training curves: tracking error against the operator per training episode (every "
+        "step), mean over seeds, 95% band; dashed: the best classical controller's evaluation"
     )
     figure.tight_layout()
     save_figure(figure, path)
