@@ -43,6 +43,11 @@ def test_a_row_is_tuned_on_its_grids_and_replays_its_own_evaluation(finished_row
     assert summary["kp"] in (30.0, 60.0) and summary["kd"] == 0.0
     assert summary["lead_steps"] in (0.0, 4.0)
     assert summary["tuning_error"] <= summary["tuning_error_without_lead"]
+    assert [point[:2] for point in summary["gains_tuning"]] == [[30.0, 0.0], [60.0, 0.0]]
+    best = min(summary["gains_tuning"], key=lambda point: point[2])
+    assert best == [summary["kp"], summary["kd"], summary["tuning_error_without_lead"]]
+    assert [point[0] for point in summary["lead_tuning"]] == [0.0, 4.0]
+    assert [0.0, summary["tuning_error_without_lead"]] in summary["lead_tuning"]
     assert summary["model_loss"] > 0 and summary["learn_steps"] == 1_100
     saved = json.loads((finished_row / "config.json").read_text())
     assert saved["method"] == "pd-predictive"

@@ -199,10 +199,12 @@ def _ensemble(env: PredictiveDelayCorrection) -> EnsembleDynamics:
     return model
 
 
-def _tune(env: Any, config: PredictivePDRunConfig) -> dict[str, float]:
+def _tune(env: Any, config: PredictivePDRunConfig) -> dict[str, Any]:
     """The gains on the grid with no lead, then the lead at those gains (lowest tracking error).
 
-    On the tuning episodes of the seed's classical rows, so that every row is tuned alike.
+    On the tuning episodes of the seed's classical rows, so that every row is tuned alike. Every
+    point's error is kept (``gains_tuning``: ``[kp, kd, m]``; ``lead_tuning``: ``[lead, m]``):
+    how much the gains matter once the setpoint is predicted.
     """
 
     def error(kp: float, kd: float, lead: float) -> float:
@@ -210,16 +212,18 @@ def _tune(env: Any, config: PredictivePDRunConfig) -> dict[str, float]:
         seed = config.seed * config.tuning_episodes
         return run_episodes(env, policy, config.tuning_episodes, seed).mean_error
 
-    without_lead, kp, kd = min(
-        (error(kp, kd, 0.0), kp, kd) for kp in config.kp_grid for kd in config.kd_grid
-    )
-    tuning, lead = min((error(kp, kd, lead), lead) for lead in config.lead_grid)
+    gains = [[kp, kd, error(kp, kd, 0.0)] for kp in config.kp_grid for kd in config.kd_grid]
+    kp, kd, without_lead = min(gains, key=lambda point: point[2])
+    leads = [[lead, error(kp, kd, lead)] for lead in config.lead_grid]
+    lead, tuning = min(leads, key=lambda point: point[1])
     return {
         "kp": kp,
         "kd": kd,
         "lead_steps": lead,
         "tuning_error": tuning,
         "tuning_error_without_lead": without_lead,
+        "gains_tuning": gains,
+        "lead_tuning": leads,
     }
 
 
