@@ -19,6 +19,7 @@ from pmdc.experiments.report.teleop import (
     setpoint_errors,
     table_against_classical,
     table_goal,
+    table_predictive,
     table_setpoint,
     table_training,
     training_curve,
@@ -170,3 +171,26 @@ def test_the_training_table_shows_whether_a_curve_still_falls() -> None:
     }
     assert rows["SAC"].endswith("| -20 | 70 |")
     assert table_training(GRID, Cells([], 5)) == []
+
+
+def test_the_predictive_table_shows_how_much_its_gains_and_lead_matter() -> None:
+    def row(seed: int, scale: float) -> Run:
+        summary = {
+            "eval_tracking_error": 0.1,
+            "gains_tuning": [
+                [30.0, 0.0, 0.10 * scale],
+                [60.0, 0.0, 0.08 * scale],
+                [5.0, 0.0, 0.30],
+            ],
+            "tuning_error_without_lead": 0.08 * scale,
+            "tuning_error": 0.07 * scale,
+            "kp": 60.0,
+            "kd": 0.0,
+            "lead_steps": 4.0,
+        }
+        return Run("pd-predictive", DELAY, seed, Path("."), "finished", summary=summary)
+
+    grid = dataclasses.replace(GRID, pd_controllers=("hold", "predictive"))
+    table = table_predictive(grid, Cells([row(0, 1.0), row(1, 2.0), row(2, 1.0)], seeds=5))
+    assert table[-1] == "| teleop-90-130 (3/5 seeds) | 80.0 | 100.0 | 300.0 | 70.0 | 60/0/4 |"
+    assert table_predictive(grid, Cells([], seeds=5)) == []

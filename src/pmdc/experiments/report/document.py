@@ -58,6 +58,7 @@ BLOCKS = (
     "teleop-goal",
     "teleop-training",
     "teleop-setpoint",
+    "teleop-predictive",
 )
 
 
@@ -131,6 +132,7 @@ def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
         *mark("teleop-training", teleop.table_training(grid, cells)),
         "",
         *_setpoint_lines(grid, cells),
+        *_predictive_lines(grid, cells),
         "### Teleoperation metrics",
         "",
         "For the runs in the teleoperation layout (the operator's command on the link): tracking "
@@ -139,6 +141,22 @@ def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
         "did its own task after the settling steps; means over the cell's runs.",
         "",
         *table,
+        "",
+    ]
+
+
+def _predictive_lines(grid: Grid, cells: Cells) -> list[str]:
+    """The predictive PD's tuning, where the grid has its row."""
+    table = teleop.table_predictive(grid, cells)
+    if not table:
+        return []
+    return [
+        "Whether the gains matter once the setpoint is predicted: the predictive PD's tracking "
+        "error (mm) on its tuning episodes at the gains it chose (no lead), the median and the "
+        "worst over the gains grid, and with the lead it chose at those gains, medians over "
+        "seeds; and what the seeds chose:",
+        "",
+        *mark("teleop-predictive", table),
         "",
     ]
 

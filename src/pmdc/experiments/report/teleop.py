@@ -305,3 +305,37 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
 
 def _millimetres(value: float, sign: str = "") -> str:
     return f"{value:{sign}.0f}" if np.isfinite(value) else "–"
+
+
+def table_predictive(grid: Grid, cells: Cells) -> list[str]:
+    """The predictive PD's tuning per delay: whether its gains and its lead matter.
+
+    Over its tuning episodes, the median over seeds of: the error at the tuned gains (no
+    lead), the median and the worst over the gains grid, and the error with the tuned lead; the
+    gains and leads the seeds chose. [] without a predictive row that recorded its tuning.
+    """
+    rows = []
+    for delay in grid.delays:
+        runs = [r for r in cells.get("pd-predictive", delay) if "gains_tuning" in r.summary]
+        if not runs:
+            continue
+        gains = [np.array([point[2] for point in r.summary["gains_tuning"]]) for r in runs]
+        figures = [
+            np.median([1000 * float(r.summary[key]) for r in runs])
+            for key in ("tuning_error_without_lead", "tuning_error")
+        ]
+        chosen = sorted(
+            {f"{r.summary['kp']:g}/{r.summary['kd']:g}/{r.summary['lead_steps']:g}" for r in runs}
+        )
+        rows.append(
+            [
+                delay_labels(grid, [delay])[0] + cells.count("pd-predictive", delay),
+                f"{figures[0]:.1f}",
+                f"{np.median([1000 * np.median(g) for g in gains]):.1f}",
+                f"{np.median([1000 * g.max() for g in gains]):.1f}",
+                f"{figures[1]:.1f}",
+                ", ".join(chosen),
+            ]
+        )
+    header = ["delay", "tuned gains", "median gains", "worst gains", "with its lead", "Kp/Kd/lead"]
+    return markdown_table(header, rows) if rows else []
