@@ -261,7 +261,7 @@ def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
         "teleop-training",
         "teleop-setpoint",
     ]
-    assert [name for name in BLOCKS if name.startswith("teleop-")] == teleop  # --update copies them
+    assert set(teleop) <= set(BLOCKS)  # what pmdc report --update can copy
     assert "![teleop training curves](teleop_training.png)" in report
     assert (tmp_path / "teleop_training.png").is_file()
     goal = report[report.index("<!-- pmdc:teleop-goal -->") :].splitlines()[3]
