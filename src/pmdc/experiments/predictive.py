@@ -54,8 +54,9 @@ ROW = "pd-predictive"
 #: The trained ensemble's state in the run directory (to replay the row: :func:`replay`).
 ENSEMBLE = "ensemble.pt"
 #: The leads tried (control periods along the predicted velocity). ``benchmarks/
-#: teleop_predictive_pd.py`` tried 0-8 and chose 8 at two presets; the grid goes on to 24.
-LEAD_GRID = (0.0, 2.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
+#: teleop_predictive_pd.py`` tried 0-8 and chose 8 at two presets; with low gains (a slow
+#: remote) the tuned lead was 24 at 170-210 and 250-290 ms, so the grid goes on to 48.
+LEAD_GRID = (0.0, 2.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0)
 
 
 @dataclass(frozen=True, kw_only=True)
