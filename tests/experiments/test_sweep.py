@@ -17,6 +17,7 @@ from pmdc.experiments.report import (
     same_seed_wins,
     write_report,
 )
+from pmdc.experiments.report.document import _steps_per_run
 from pmdc.experiments.report.tables import _failed_episodes
 from pmdc.experiments.rundir import EVALUATION
 from pmdc.experiments.sweep import prepare, run_sweep
@@ -172,9 +173,7 @@ def test_a_sweep_gives_a_cell_more_steps(finished_sweep: Path, tmp_path: Path) -
         assert [without_wall_time(line) for line in after[: len(before)]] == [
             without_wall_time(line) for line in before
         ]
-    assert "1100 steps per learned run (1650 for sac at paper-90-130)" in (
-        write_report(longer).read_text()
-    )
+    assert _steps_per_run(extended) == "1100 steps per learned run (1650 for sac at paper-90-130)"
     for refused in ("run.steps=1200", "sac.tau=0.01"):  # fewer steps, another learner
         with pytest.raises(ValueError, match=r"differs in overrides\); a sweep may grow"):
             prepare(tiny(overrides={cell: (refused,)}), longer)
