@@ -15,7 +15,7 @@ forward delay is constant, per seed:
 
 A run directory gets ``config.json``, ``evaluation.npz``, the ensemble (``ensemble.pt``) and,
 last, ``summary.json``, as a fixed-gain row's does. It does not checkpoint: a run killed starts
-over (8-12 minutes of one core on FetchPush, ``benchmarks/teleop_predictive_pd.py``).
+over (about 9 minutes of one core on FetchPush, measured in the teleop grid).
 """
 
 from __future__ import annotations

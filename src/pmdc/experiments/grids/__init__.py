@@ -274,7 +274,7 @@ class Grid:
     @property
     def most_steps(self) -> int:
         """The most steps a learned run of the grid takes (a cell's ``run.steps`` may add)."""
-        return max(job.config.steps for job in self.jobs(1) if isinstance(job.config, RunConfig))
+        return max(job.steps for job in self.jobs(1) if job.steps is not None)
 
     def label(self, name: str, default: str | None = None) -> str:
         """The report's heading for a delay or method name."""

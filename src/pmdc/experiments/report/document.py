@@ -35,7 +35,6 @@ from pmdc.experiments.report.tables import (
 from pmdc.experiments.rundir import (
     atomic_write_text,
 )
-from pmdc.experiments.train import RunConfig
 
 REPORT_FILE = "REPORT.md"
 
@@ -239,9 +238,9 @@ def _complete_seeds(runs: Sequence[Run]) -> str:
 def _steps_per_run(grid: Grid) -> str:
     """``80000 steps per learned run``, naming the cells whose ``run.steps`` differ."""
     other = {
-        job.name.rsplit("/", 1)[0].replace("/", " at "): job.config.steps
+        job.name.rsplit("/", 1)[0].replace("/", " at "): job.steps
         for job in grid.jobs(1)
-        if isinstance(job.config, RunConfig) and job.config.steps != grid.steps
+        if job.steps is not None and job.steps != grid.steps
     }
     cells = "; ".join(f"{steps} for {cell}" for cell, steps in other.items())
     return f"{grid.steps} steps per learned run" + (f" ({cells})" if cells else "")
