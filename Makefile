@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 export MUJOCO_GL ?= egl
 
-.PHONY: install demo test lint results clean
+.PHONY: install demo test test-slow lint results clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +48,11 @@ lint: install
 TEST_WORKERS ?= 2
 test: lint
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+
+# The slow tests, left out of `make test` (pyproject's `-m "not slow"`): each trains short runs
+# for minutes, so they are split test by test over the workers: 39 CPU-minutes here.
+test-slow: install
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist load -m slow
 
 clean:
 	rm -rf $(VENV)

@@ -1,9 +1,10 @@
-"""The ``pmdc`` command line: train, reproduce, report, eval, tune-pd and delays."""
+"""The ``pmdc`` command line: train, reproduce, report, progress, eval, tune-pd and delays."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -25,6 +26,7 @@ from pmdc.experiments.baseline import (
 from pmdc.experiments.blocks import blocks, copy_blocks
 from pmdc.experiments.grids import GRIDS, Grid, load_grid
 from pmdc.experiments.lockstep import SeedFailures
+from pmdc.experiments.progress import describe as describe_progress
 from pmdc.experiments.report import BLOCKS as REPORT_BLOCKS
 from pmdc.experiments.report import write_report
 from pmdc.experiments.rundir import CHECKPOINT, atomic_write_text
@@ -204,7 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="control period that converts steps to milliseconds (default: %(default)s)",
     )
 
-    train = commands.add_parser("train", help="train SAC, A-SAC, PMDC or PMDC-ABSP into a run dir")
+    train = commands.add_parser(
+        "train", help="train a method (SAC, A-SAC, PMDC, BPQL, ...) into a run dir"
+    )
     train.add_argument("--method", default="pmdc", choices=METHODS, help="(default: %(default)s)")
     _add_delay_arguments(train, default="paper-250-290")
     train.add_argument("--steps", type=int, default=80_000, help="agent steps (default: 80000)")
@@ -253,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     reproduce = commands.add_parser(
-        "reproduce", help="run the paper's experiments (a grid of runs), resumable"
+        "reproduce", help="run a grid of runs (the paper's, the teleop one, ...), resumable"
     )
     reproduce.add_argument(
         "--grid",
@@ -303,6 +307,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="then copy the report's tables into FILE's blocks of the same names, marked "
         f"<!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (names: {', '.join(REPORT_BLOCKS)})",
+    )
+
+    progress = commands.add_parser(
+        "progress",
+        help="how far a sweep has come: each cell's runs and steps, and the compute left",
+    )
+    progress.add_argument("directory", help="a sweep directory from `pmdc reproduce`")
+    progress.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="parallel runs, for the time left (default: one per CPU)",
     )
 
     tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
@@ -477,6 +493,12 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(args: argparse.Namespace) -> int:
+    check_integer("--workers", args.workers, minimum=1)
+    print(describe_progress(args.directory, args.workers))
+    return 0
+
+
 def _read(path: Path) -> str:
     with path.open(encoding="utf-8", newline="") as file:  # newline="": keep CRLF as it is
         return file.read()
@@ -616,6 +638,7 @@ COMMANDS = {
     "tune-pd": _tune_pd,
     "reproduce": _reproduce,
     "report": _report,
+    "progress": _progress,
 }
 
 

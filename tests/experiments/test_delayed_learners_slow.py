@@ -1,0 +1,62 @@
+"""BPQL and the conservative agent beat plain SAC under delay on the point mass (`make test-slow`).
+
+The NumPy twin on the teleoperation layout at ``teleop-90-130`` (a forward delay of 8-12 steps
+and a return delay of 1-5, both random, the ``gains+setpoint`` action, the ``scene`` observation,
+the human-like operator), 3 seeds trained together for 30,000 steps with the ``quick`` preset:
+the configuration of ``benchmarks/teleop_point_mass_learners.py``, whose table in the README
+these runs reproduce. Plain SAC, acting on what the delayed link shows it, is trained in the
+same environment as the method it is set against.
+
+BPQL (Kim et al., 2023) learns its critic on the true state, in hindsight, and acts on the
+augmented one; it needs a constant delay, so it runs behind the playout buffer. The
+conservative agent (Lee et al., 2025) holds every observation and command to the link's
+largest delay itself, so it runs behind the plain hold controller, as SAC does there.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pmdc.experiments.train import RunConfig, train_seeds
+
+pytestmark = pytest.mark.slow
+
+SEEDS = (0, 1, 2)
+STEPS = 30_000
+
+
+def tracking_errors(method: str, controller: str, out) -> list[float]:
+    """Each seed's deterministic evaluation: mean tracking error against the operator (m)."""
+    base = RunConfig(
+        method=method,
+        env_id="pmdc/LocalRemotePointMass-v0",
+        delay="none",  # set last, once the controller is
+        preset="quick",
+        steps=STEPS,
+        checkpoint_every=STEPS,
+        eval_episodes=10,
+    ).overridden(
+        [
+            f"env.controller={controller}",
+            "env.command=gains+setpoint",
+            "env.observation=scene",
+            "env.operator=human",
+            "run.delay=teleop-90-130",
+        ]
+    )
+    configs = [dataclasses.replace(base, seed=seed) for seed in SEEDS]
+    outs = [out / f"{method}-{controller}" / f"seed-{seed}" for seed in SEEDS]
+    return [summary["eval_tracking_error"] for summary in train_seeds(configs, outs)]
+
+
+@pytest.mark.parametrize(
+    ("method", "controller"), [("bpql", "buffer"), ("conservative-bpql", "hold")]
+)
+def test_a_delayed_rl_method_beats_plain_sac_under_delay(tmp_path, method, controller):
+    sac = tracking_errors("sac", controller, tmp_path)
+    learner = tracking_errors(method, controller, tmp_path)
+    assert np.mean(learner) < np.mean(sac), (
+        f"{method} tracks {np.round(1000 * np.array(learner), 1)} mm against plain SAC's "
+        f"{np.round(1000 * np.array(sac), 1)} mm behind the {controller} controller"
+    )
