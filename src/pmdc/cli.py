@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -317,8 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     progress.add_argument(
         "--workers",
         type=int,
-        default=os.cpu_count() or 1,
-        help="parallel runs, for the time left (default: one per CPU)",
+        default=None,
+        help="parallel runs, for the time left (default: one per CPU, as reproduce's)",
     )
 
     tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
@@ -494,7 +493,8 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _progress(args: argparse.Namespace) -> int:
-    check_integer("--workers", args.workers, minimum=1)
+    if args.workers is not None:
+        check_integer("--workers", args.workers, minimum=1)
     print(describe_progress(args.directory, args.workers))
     return 0
 

@@ -1,4 +1,6 @@
-"""BPQL and the conservative agent beat plain SAC under delay on the point mass (`make test-slow`).
+"""BPQL and the conservative agent beat plain SAC under delay on the point mass (slow).
+
+Run with `make test-slow`, or `pytest -m slow` and this file: plain pytest leaves it out.
 
 The NumPy twin on the teleoperation layout at ``teleop-90-130`` (a forward delay of 8-12 steps
 and a return delay of 1-5, both random, the ``gains+setpoint`` action, the ``scene`` observation,

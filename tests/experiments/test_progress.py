@@ -6,55 +6,104 @@ from pathlib import Path
 import pytest
 
 from pmdc.cli import main
-from pmdc.experiments.progress import compute_left, sweep_progress
+from pmdc.experiments.lockstep import METRIC_COLUMNS
+from pmdc.experiments.progress import core_seconds_left, describe, sweep_progress
 from pmdc.experiments.sweep import prepare
 
 from .sweeps import tiny
 
-HEADER = "episode,env_steps,episode_reward,mean_tracking_error,wall_time\n"
+CELL = "paper-90-130"
 
 
-def write_run(run: Path, *, summary: dict | None = None, metrics: str = "") -> None:
-    run.mkdir(parents=True)
+def metrics(*steps: int, cut: str = "") -> str:
+    """A ``metrics.csv`` with an episode ending at each of ``steps``, and a cut-short row."""
+    rows = [f"{k},{step},-1,0.1,{step / 100},0,0\n" for k, step in enumerate(steps)]
+    return ",".join(METRIC_COLUMNS) + "\n" + "".join(rows) + cut
+
+
+def write_run(run: Path, *, summary: object = None, metrics_csv: str = "") -> None:
+    run.mkdir(parents=True, exist_ok=True)
     if summary is not None:
         (run / "summary.json").write_text(json.dumps(summary))
-    if metrics:
-        (run / "metrics.csv").write_text(HEADER + metrics)
+    if metrics_csv:
+        (run / "metrics.csv").write_text(metrics_csv)
 
 
 @pytest.fixture
 def sweep(tmp_path: Path) -> Path:
     """A sweep of 2 methods x 1 delay x 2 seeds and a PD row, part-way through, by hand."""
-    grid = tiny(methods=("sac", "pmdc"), delays=("paper-90-130",), delay_free_reference=False)
+    grid = tiny(methods=("sac", "pmdc"), delays=(CELL,), delay_free_reference=False)
     prepare(grid, tmp_path)
     finished = {"steps": 1_100, "wall_time": 44.0, "seeds_together": 2}
     for seed in (0, 1):  # 44 s for 2 x 1,100 seed-steps: 20 ms a seed-step
-        write_run(tmp_path / f"sac/paper-90-130/seed-{seed}", summary=finished)
-    write_run(tmp_path / "pmdc/paper-90-130/seed-0", metrics="0,100,-1,0.1,2\n1,220,-1,0.1,4\n")
-    write_run(tmp_path / "pmdc/paper-90-130/seed-1", metrics="0,100,-1,0.1,2\n1,22")  # cut short
-    write_run(tmp_path / "pd/paper-90-130/seed-0", summary={"steps": 0, "wall_time": 30.0})
+        write_run(tmp_path / f"sac/{CELL}/seed-{seed}", summary=finished)
+    write_run(tmp_path / f"pmdc/{CELL}/seed-0", metrics_csv=metrics(100, 220))
+    write_run(tmp_path / f"pmdc/{CELL}/seed-1", metrics_csv=metrics(100, cut="1,22"))
+    write_run(tmp_path / f"pd/{CELL}/seed-0", summary={"steps": 0, "wall_time": 30.0})
     return tmp_path
 
 
 def test_progress_counts_each_cells_runs_and_steps(sweep: Path) -> None:
-    cells = {(cell.row, cell.delay): cell for cell in sweep_progress(sweep)}
-    assert set(cells) == {(row, "paper-90-130") for row in ("pd", "sac", "pmdc")}
-    sac, pmdc, pd = (cells[row, "paper-90-130"] for row in ("sac", "pmdc", "pd"))
-    assert (sac.finished, sac.steps_done, sac.steps) == (2, 2_200, 1_100)
-    assert (pmdc.finished, pmdc.steps_done) == (0, 220 + 100)  # the last whole row of each
-    assert (pd.runs, pd.finished, pd.steps, pd.learned) == (2, 1, None, False)
+    cells = sweep_progress(sweep)
+    assert [(cell.row, cell.delay) for cell in cells] == [
+        ("pd", CELL),
+        ("sac", CELL),
+        ("pmdc", CELL),
+    ]
+    pd, sac, pmdc = cells
+    assert (sac.finished, sac.total_steps_done, sac.steps_per_run, sac.left) == (2, 2_200, 1_100, 0)
+    assert (pmdc.finished, pmdc.total_steps_done) == (0, 220 + 100)  # each one's last whole row
+    assert (len(pd.runs), pd.finished, pd.steps_per_run, pd.learned, pd.left) == (
+        2,
+        1,
+        None,
+        False,
+        1,
+    )
+
+
+def test_a_run_past_its_steps_or_extended_counts_what_it_has(sweep: Path) -> None:
+    # Past its steps while it is evaluated (an episode ends after the last step), no summary yet:
+    write_run(sweep / f"pmdc/{CELL}/seed-0", metrics_csv=metrics(600, 1_150))
+    # Finished with fewer steps than the grid now gives it: unfinished, at its metrics' steps.
+    write_run(sweep / f"sac/{CELL}/seed-1", summary={"steps": 900, "wall_time": 9.0})
+    write_run(sweep / f"sac/{CELL}/seed-1", metrics_csv=metrics(450, 900))
+    cells = {cell.row: cell for cell in sweep_progress(sweep)}
+    assert (cells["pmdc"].total_steps_done, cells["pmdc"].left) == (1_100 + 100, 1_000)
+    assert (cells["sac"].finished, cells["sac"].total_steps_done) == (1, 1_100 + 900)
+    seconds, unmeasured = core_seconds_left(sweep, list(cells.values()))
+    assert seconds == pytest.approx(30.0 + 200 * 0.02)  # the extended run isn't a measure
+    assert unmeasured == ["pmdc"]
 
 
 def test_the_compute_left_is_at_the_sweeps_measured_costs(sweep: Path) -> None:
-    cells = sweep_progress(sweep)
-    seconds, unmeasured = compute_left(sweep, cells)
+    seconds, unmeasured = core_seconds_left(sweep, sweep_progress(sweep))
     assert seconds == pytest.approx(30.0)  # the PD row's last run; SAC is done
     assert unmeasured == ["pmdc"]  # unfinished, and no finished run to measure it by
     finished = {"steps": 1_100, "wall_time": 66.0, "seeds_together": 1}
-    (sweep / "pmdc/paper-90-130/seed-1/summary.json").write_text(json.dumps(finished))
-    seconds, unmeasured = compute_left(sweep, sweep_progress(sweep))
+    write_run(sweep / f"pmdc/{CELL}/seed-1", summary=finished)
+    seconds, unmeasured = core_seconds_left(sweep, sweep_progress(sweep))
     assert unmeasured == []
     assert seconds == pytest.approx(30.0 + (1_100 - 220) * 66.0 / 1_100)
+
+
+@pytest.mark.parametrize(
+    ("summary", "finished"),
+    [
+        ({}, 0),
+        ({"steps": 0, "wall_time": 1.0}, 0),
+        ({"steps": "1100", "wall_time": 1.0}, 0),
+        ({"steps": 1_100, "wall_time": None}, 1),  # finished, as the sweep counts it
+    ],
+)
+def test_a_damaged_summary_is_no_measure(sweep: Path, summary: dict, finished: int) -> None:
+    write_run(sweep / f"pmdc/{CELL}/seed-1", summary=summary)
+    write_run(sweep / f"pd/{CELL}/seed-1")
+    (sweep / f"pd/{CELL}/seed-1/summary.json").write_text("{not json")
+    cells = {cell.row: cell for cell in sweep_progress(sweep)}
+    assert cells["pmdc"].finished == finished
+    assert cells["pd"].finished == 2  # the sweep skips it too: it has its summary file
+    assert core_seconds_left(sweep, list(cells.values())) == (0.0, ["pmdc"])
 
 
 def test_the_command_prints_each_cell_and_what_is_left(
@@ -62,17 +111,24 @@ def test_the_command_prints_each_cell_and_what_is_left(
 ) -> None:
     assert main(["progress", str(sweep), "--workers", "2"]) == 0
     out = capsys.readouterr().out
-    assert "sac/paper-90-130" in out and "2/2  1.1k of 1.1k" in out
-    assert "pmdc/paper-90-130" in out and "0/2  0.2k of 1.1k" in out
+    assert f"sac/{CELL}" in out and "2/2  1.1k of 1.1k" in out
+    assert f"pmdc/{CELL}" in out and "0/2  0.2k of 1.1k" in out
     assert "pd (reference row, every delay)" in out
-    assert out.strip().splitlines()[-1].startswith("3 of 6 runs finished; about 0.0 core-hours")
-    assert "not counting pmdc" in out
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("3 of 6 runs finished; at least 0.0 core-hours left (0.0 h on 2")
+    assert last.endswith("not counting pmdc (no finished run yet)")
 
 
-def test_progress_refuses_a_directory_without_a_sweep(
+def test_progress_refuses_bad_input_before_reading(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["progress", str(tmp_path)]) == 2
-    assert "holds no sweep (no sweep.json)" in capsys.readouterr().err
+    assert "is not a sweep directory (no sweep.json); `pmdc reproduce` makes one" in (
+        capsys.readouterr().err
+    )
     assert main(["progress", str(tmp_path), "--workers", "0"]) == 2
     assert "--workers must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert main(["progress", ""]) == 2
+    assert "directory must name a directory" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+        describe(tmp_path, workers=0)

@@ -1,13 +1,16 @@
 """How far a sweep has come: each cell's runs and steps, and the compute its runs have left.
 
 Read from the run directories alone (``summary.json`` and ``metrics.csv``), so it may be asked
-while the sweep runs. A learned run's steps so far are those of its last finished episode; a run
+while the sweep runs. A run is finished as the sweep counts it (:func:`~pmdc.experiments.rundir.
+is_finished`). An unfinished learned run's steps are those of its last finished episode; a run
 that is stopped resumes from its last checkpoint, up to ``checkpoint_every`` steps before.
 
-The compute left is estimated from what the sweep has measured: per method, the finished runs'
+The compute left is estimated from what the sweep has measured: per method, its finished runs'
 core-seconds per seed-step (their wall time over their steps and the seeds trained with them, one
-core a process), per reference row its finished runs' wall time. Cells of a method with no
-finished run yet have no estimate, and are named.
+core a process), and per reference row its finished runs' wall time. A run part-way is charged
+its steps left at the whole-run average, which its first, random steps make cheaper than the
+learning ones: an underestimate. Methods with unfinished runs but no finished run to measure are
+named and left out of the estimate rather than guessed.
 """
 
 from __future__ import annotations
@@ -22,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from pmdc.experiments.grids import Job
-from pmdc.experiments.rundir import METRICS, SUMMARY, read_json
+from pmdc.experiments.rundir import METRICS, SUMMARY, checked_directory, is_finished, read_json
 from pmdc.experiments.sweep import SWEEP_FILE, load_sweep
+from pmdc.validation import check_integer
 
 
 @dataclass(frozen=True)
@@ -33,33 +37,45 @@ class CellProgress:
     Attributes:
         row: the method's or reference row's name.
         delay: the delay's name.
-        runs: the runs the grid has of it (one a seed).
+        runs: the runs' directories under the sweep (``<row>/<delay>/seed-<s>``), one a seed.
         finished: how many of them are finished.
-        steps: the steps a learned run takes; ``None`` for a reference row.
-        steps_done: a learned cell's steps so far, summed over its runs.
+        steps_per_run: the steps a learned run takes; ``None`` for a reference row.
+        total_steps_done: a learned cell's steps so far, summed over its runs (each at most
+            ``steps_per_run``).
     """
 
     row: str
     delay: str
-    runs: int
+    runs: tuple[str, ...]
     finished: int
-    steps: int | None
-    steps_done: int
+    steps_per_run: int | None
+    total_steps_done: int
 
     @property
     def learned(self) -> bool:
         """Whether the cell is a learned method's (not a reference row's)."""
-        return self.steps is not None
+        return self.steps_per_run is not None
+
+    @property
+    def left(self) -> int:
+        """A learned cell's seed-steps left; a reference row's runs left."""
+        if self.steps_per_run is None:
+            return len(self.runs) - self.finished
+        return len(self.runs) * self.steps_per_run - self.total_steps_done
 
 
 def sweep_progress(out: str | os.PathLike[str]) -> list[CellProgress]:
     """Each cell of the sweep in ``out``, in the grid's order.
 
     Raises:
-        ValueError: if ``out`` holds no sweep (its ``sweep.json``).
+        ValueError: if ``out`` is not a sweep directory.
     """
-    if not (Path(out) / SWEEP_FILE).is_file():
-        raise ValueError(f"directory {str(out)!r} holds no sweep (no {SWEEP_FILE})")
+    out = checked_directory("directory", out)
+    if not (out / SWEEP_FILE).is_file():
+        raise ValueError(
+            f"directory {str(out)!r} is not a sweep directory (no {SWEEP_FILE}); "
+            "`pmdc reproduce` makes one"
+        )
     grid, seeds = load_sweep(out)
     cells: dict[tuple[str, str], list[Job]] = defaultdict(list)
     for job in grid.jobs(seeds):
@@ -67,23 +83,22 @@ def sweep_progress(out: str | os.PathLike[str]) -> list[CellProgress]:
         cells[row, delay].append(job)
     progress = []
     for (row, delay), jobs in cells.items():
-        summaries = [_summary(Path(out) / job.name) for job in jobs]
         steps = jobs[0].steps
-        finished = [
-            summary is not None and (steps is None or summary["steps"] >= steps)
-            for summary in summaries
-        ]
+        finished = [is_finished(out / job.name, job.steps) for job in jobs]
         done = 0
         if steps is not None:
             done = sum(
-                steps if whole else _steps_so_far(Path(out) / job.name)
+                steps if whole else min(_steps_so_far(out / job.name), steps)
                 for job, whole in zip(jobs, finished, strict=True)
             )
-        progress.append(CellProgress(row, delay, len(jobs), sum(finished), steps, done))
+        names = tuple(job.name for job in jobs)
+        progress.append(CellProgress(row, delay, names, sum(finished), steps, done))
     return progress
 
 
-def compute_left(out: str | os.PathLike[str], cells: list[CellProgress]) -> tuple[float, list[str]]:
+def core_seconds_left(
+    out: str | os.PathLike[str], cells: list[CellProgress]
+) -> tuple[float, list[str]]:
     """Core-seconds the unfinished runs need, at the sweep's measured costs.
 
     Returns:
@@ -92,75 +107,94 @@ def compute_left(out: str | os.PathLike[str], cells: list[CellProgress]) -> tupl
     """
     costs: dict[str, list[float]] = defaultdict(list)
     for cell in cells:
-        for seed in range(cell.runs):
-            summary = _summary(Path(out) / cell.row / cell.delay / f"seed-{seed}")
-            if summary is None or "wall_time" not in summary:
-                continue
-            if cell.learned:
-                together = summary.get("seeds_together", 1)
-                costs[cell.row].append(summary["wall_time"] / (summary["steps"] * together))
-            else:
-                costs[cell.row].append(summary["wall_time"])
+        for run in cell.runs:
+            cost = _cost(Path(out) / run, cell.steps_per_run)
+            if cost is not None:
+                costs[cell.row].append(cost)
     seconds, unmeasured = 0.0, []
-    for cell in cells:
-        if cell.steps is not None:
-            left = cell.runs * cell.steps - cell.steps_done
+    for cell in (cell for cell in cells if cell.left > 0):
+        if costs[cell.row]:
+            seconds += cell.left * float(np.median(costs[cell.row]))
         else:
-            left = cell.runs - cell.finished
-        if not left:
-            continue
-        if not costs[cell.row]:
             unmeasured.append(cell.row)
-            continue
-        seconds += left * float(np.median(costs[cell.row]))
     return seconds, sorted(set(unmeasured))
 
 
-def describe(out: str | os.PathLike[str], workers: int = 2) -> str:
+def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
     """The progress of the sweep in ``out`` in words.
 
-    A line per learned cell and per reference row (its delays together), then what is left.
+    A line per learned cell and per reference row (its delays together), then what is left:
+    core-hours, and hours on ``workers`` parallel runs (default: one per CPU this process may
+    use, as ``pmdc reproduce`` has), a lower bound since the last runs leave workers idle.
+
+    Raises:
+        ValueError: if ``out`` is not a sweep directory, or for a bad ``workers``.
     """
+    if workers is not None:
+        check_integer("workers", workers, minimum=1)
+    workers = workers or len(os.sched_getaffinity(0))
     cells = sweep_progress(out)
     reference: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     table = [("cell", "runs finished", "steps (mean over runs)")]
     for cell in cells:
-        if cell.steps is None:
+        if cell.steps_per_run is None:
             reference[cell.row][0] += cell.finished
-            reference[cell.row][1] += cell.runs
+            reference[cell.row][1] += len(cell.runs)
             continue
-        steps = f"{cell.steps_done / cell.runs / 1000:.1f}k of {cell.steps / 1000:g}k"
-        table.append((f"{cell.row}/{cell.delay}", f"{cell.finished}/{cell.runs}", steps))
+        mean = cell.total_steps_done / len(cell.runs)
+        steps = f"{mean / 1000:.1f}k of {cell.steps_per_run / 1000:g}k"
+        table.append((f"{cell.row}/{cell.delay}", f"{cell.finished}/{len(cell.runs)}", steps))
     for row, (finished, runs) in reference.items():
         table.append((f"{row} (reference row, every delay)", f"{finished}/{runs}", ""))
     width = max(len(name) for name, _, _ in table)
     lines = [f"{name:<{width}}  {count:>13}  {steps}".rstrip() for name, count, steps in table]
-    runs = sum(cell.runs for cell in cells)
+    runs = sum(len(cell.runs) for cell in cells)
     finished = sum(cell.finished for cell in cells)
-    seconds, unmeasured = compute_left(out, cells)
-    lines.append(
-        f"{finished} of {runs} runs finished; about {seconds / 3600:.1f} core-hours left "
-        f"({seconds / 3600 / workers:.1f} h on {workers} workers) at the finished runs' costs"
-        + (f", not counting {', '.join(unmeasured)} (no finished run yet)" if unmeasured else "")
-    )
+    seconds, unmeasured = core_seconds_left(out, cells)
+    if finished == runs:
+        left = "nothing left"
+    elif unmeasured and not seconds:
+        left = "no finished run to measure the compute left by yet"
+    else:
+        hours = seconds / 3600
+        left = (
+            f"at least {hours:.1f} core-hours left ({hours / workers:.1f} h on {workers} "
+            "workers) at the finished runs' costs"
+        )
+        if unmeasured:
+            left += f", not counting {', '.join(unmeasured)} (no finished run yet)"
+    lines.append(f"{finished} of {runs} runs finished; {left}")
     return "\n".join(lines)
 
 
-def _summary(run: Path) -> dict[str, Any] | None:
-    """A run's summary, or ``None`` while it has none that reads."""
+def _cost(run: Path, steps: int | None) -> float | None:
+    """A finished run's core-seconds per seed-step (learned) or in all (reference row).
+
+    ``None`` for a run that is unfinished or whose summary lacks what the cost needs.
+    """
+    if not is_finished(run, steps):
+        return None
     try:
         summary = read_json(run / SUMMARY)
     except (OSError, ValueError):
         return None
-    return summary if isinstance(summary, dict) else None
+    wall_time = summary.get("wall_time") if isinstance(summary, dict) else None
+    if not isinstance(wall_time, int | float) or wall_time < 0:
+        return None
+    if steps is None:
+        return float(wall_time)
+    together = summary.get("seeds_together", 1)  # older runs trained alone
+    if not (isinstance(together, int) and together >= 1):
+        return None
+    return float(wall_time) / (summary["steps"] * together)  # is_finished: steps >= 1
 
 
 def _steps_so_far(run: Path) -> int:
     """An unfinished learned run's steps at its last finished episode (0 before the first)."""
     try:
         with open(run / METRICS, newline="") as file:
-            rows = list(csv.DictReader(file))
-    except OSError:
+            rows: list[dict[str, Any]] = list(csv.DictReader(file))
+    except (OSError, UnicodeDecodeError, csv.Error):
         return 0
     for row in reversed(rows):  # a row being written as it is read may be cut short
         if None not in row.values():
