@@ -150,8 +150,8 @@ def test_the_training_table_shows_whether_a_curve_still_falls() -> None:
     rows = {
         row.split(" | ")[0].strip("| "): row for row in table_training(GRID, Cells(learned, 5))[2:]
     }
-    assert rows["SAC"].endswith("| 160 | 150 | 140 | 130 | 120 | 110 | 100 | 80 | -20 | – |")
-    assert rows["PMDC (SBSP) (1/5 seeds)"].endswith("| 50 | 50 | – | – | – |")  # no 8th episode
+    assert rows["SAC"].endswith("| 160 | 150 | 140 | 130 | 120 | 110 | 100 | 80 | -20 | yes | – |")
+    assert rows["PMDC (SBSP) (1/5 seeds)"].endswith("| 50 | 50 | – | – | – | – |")  # no 8th
     # The classical level over every step, settling included (eval_reward_mean), not over the
     # operator's steps (eval_tracking_error) as the tables have it.
     pd = [
@@ -169,8 +169,19 @@ def test_the_training_table_shows_whether_a_curve_still_falls() -> None:
         row.split(" | ")[0].strip("| "): row
         for row in table_training(GRID, Cells([*learned, *pd], 5))[2:]
     }
-    assert rows["SAC"].endswith("| -20 | 70 |")
+    assert rows["SAC"].endswith("| -20 | yes | 70 |")
     assert table_training(GRID, Cells([], 5)) == []
+
+
+@pytest.mark.parametrize(
+    ("last_two", "verdict"),
+    [((0.1029, 0.100), "no"), ((0.1031, 0.100), "yes"), ((0.100, 0.110), "no")],
+)
+def test_a_curve_still_falls_when_its_last_window_drops_over_3_percent(last_two, verdict) -> None:
+    curve = [0.2] * 6 + list(last_two)
+    learned = [_trained("sac", seed, curve) for seed in range(5)]
+    row = table_training(GRID, Cells(learned, 5))[2]
+    assert row.split(" | ")[-2] == verdict
 
 
 def test_the_predictive_table_shows_how_much_its_gains_and_lead_matter() -> None:

@@ -125,8 +125,9 @@ def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
         "",
         f"The same curves in figures: the mean over seeds in each {100 / teleop.CURVE_WINDOWS:g}% "
         "of the cell's steps (columns: where each window ends), the change over the last "
-        "window (a curve still falling there has not flattened), and the best classical "
-        "controller's level on the same footing:",
+        "window, whether the curve still falls there (by more than "
+        f"{100 * teleop.STILL_FALLING:g}% of its level: such a cell gets more steps), and the "
+        "best classical controller's level on the same footing:",
         "",
         *mark("teleop-training", teleop.table_training(grid, cells)),
         "",

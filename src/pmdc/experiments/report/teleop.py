@@ -242,6 +242,10 @@ def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
 
 #: The training curves' table: each cell's steps in this many equal windows.
 CURVE_WINDOWS = 8
+#: A curve that fell by more than this share of its level over its last window has not
+#: flattened: the rule, fixed before the teleop grid's cells were read, that gives such a cell
+#: more steps (README, "Which cells get more steps").
+STILL_FALLING = 0.03
 
 
 def training_curve(run: Run, steps: int, windows: int = CURVE_WINDOWS) -> np.ndarray:
@@ -272,10 +276,10 @@ def all_steps_level(grid: Grid, cells: Cells, delay: str) -> float | None:
 def table_training(grid: Grid, cells: Cells) -> list[str]:
     """The learned cells' training curves in figures: mean over seeds per window of steps (mm).
 
-    The column after the windows is the change over the last window (last minus the one
-    before): a curve that still falls there has not flattened. The last is the best classical
-    controller's level on the same footing (:func:`all_steps_level`). [] before any learned
-    teleop run has finished.
+    The columns after the windows: the change over the last window (last minus the one before);
+    whether the curve still falls (by more than :data:`STILL_FALLING` of its last window's
+    level: the cell that gets more steps); the best classical controller's level on the same
+    footing (:func:`all_steps_level`). [] before any learned teleop run has finished.
     """
     rows = []
     for delay in grid.delays:
@@ -295,12 +299,28 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
                     f"{steps // 1000}k" if steps >= 1000 else f"{steps}",
                     *(_millimetres(value) for value in curve),
                     _millimetres(curve[-1] - curve[-2], "+"),
+                    _still_falling(curve),
                     "–" if level is None else _millimetres(1000 * level),
                 ]
             )
     windows = [f"{100 * (k + 1) / CURVE_WINDOWS:g}%" for k in range(CURVE_WINDOWS)]
-    header = ["method", "delay", "steps", *windows, "last change", "best classical"]
+    header = [
+        "method",
+        "delay",
+        "steps",
+        *windows,
+        "last change",
+        "still falling",
+        "best classical",
+    ]
     return markdown_table(header, rows) if rows else []
+
+
+def _still_falling(curve: np.ndarray) -> str:
+    """``yes`` for a curve whose last window fell by more than :data:`STILL_FALLING` of it."""
+    if not np.all(np.isfinite(curve[-2:])):
+        return "–"
+    return "yes" if curve[-2] - curve[-1] > STILL_FALLING * curve[-1] else "no"
 
 
 def _millimetres(value: float, sign: str = "") -> str:
