@@ -5,8 +5,8 @@ Run with `make test-slow`, or `pytest -m slow` and this file: plain pytest leave
 The NumPy twin on the teleoperation layout at ``teleop-90-130`` (a forward delay of 8-12 steps
 and a return delay of 1-5, both random, the ``gains+setpoint`` action, the ``scene`` observation,
 the human-like operator), 3 seeds trained together for 30,000 steps with the ``quick`` preset:
-the configuration of ``benchmarks/teleop_point_mass_learners.py``, whose table in the README
-these runs reproduce. Plain SAC, acting on what the delayed link shows it, is trained in the
+the configuration and seeds of ``benchmarks/teleop_point_mass_learners.py``, read from it, so
+these runs are that benchmark's, whose table in the README they reproduce. Plain SAC, acting on what the delayed link shows it, is trained in the
 same environment as the method it is set against.
 
 BPQL (Kim et al., 2023) learns its critic on the true state, in hindsight, and acts on the
@@ -16,39 +16,35 @@ largest delay itself, so it runs behind the plain hold controller, as SAC does t
 """
 
 import dataclasses
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pmdc.experiments.train import RunConfig, train_seeds
+from pmdc.experiments.train import train_seeds
 
 pytestmark = pytest.mark.slow
 
-SEEDS = (0, 1, 2)
+BENCHMARK = Path(__file__).resolve().parents[2] / "benchmarks" / "teleop_point_mass_learners.py"
 STEPS = 30_000
 
 
-def tracking_errors(method: str, controller: str, out) -> list[float]:
+def benchmark():
+    """The benchmark's module: its runs' configuration and seeds, defined there once."""
+    spec = importlib.util.spec_from_file_location(BENCHMARK.stem, BENCHMARK)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def tracking_errors(method: str, controller: str, out: Path) -> list[float]:
     """Each seed's deterministic evaluation: mean tracking error against the operator (m)."""
-    base = RunConfig(
-        method=method,
-        env_id="pmdc/LocalRemotePointMass-v0",
-        delay="none",  # set last, once the controller is
-        preset="quick",
-        steps=STEPS,
-        checkpoint_every=STEPS,
-        eval_episodes=10,
-    ).overridden(
-        [
-            f"env.controller={controller}",
-            "env.command=gains+setpoint",
-            "env.observation=scene",
-            "env.operator=human",
-            "run.delay=teleop-90-130",
-        ]
-    )
-    configs = [dataclasses.replace(base, seed=seed) for seed in SEEDS]
-    outs = [out / f"{method}-{controller}" / f"seed-{seed}" for seed in SEEDS]
+    bench = benchmark()
+    base = bench.config(method, controller, STEPS)
+    configs = [dataclasses.replace(base, seed=seed) for seed in bench.SEEDS]
+    outs = [out / f"{method}-{controller}" / f"seed-{seed}" for seed in bench.SEEDS]
     return [summary["eval_tracking_error"] for summary in train_seeds(configs, outs)]
 
 
