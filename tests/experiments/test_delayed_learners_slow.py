@@ -6,8 +6,9 @@ The NumPy twin on the teleoperation layout at ``teleop-90-130`` (a forward delay
 and a return delay of 1-5, both random, the ``gains+setpoint`` action, the ``scene`` observation,
 the human-like operator), 3 seeds trained together for 30,000 steps with the ``quick`` preset:
 the configuration and seeds of ``benchmarks/teleop_point_mass_learners.py``, read from it, so
-these runs are that benchmark's, whose table in the README they reproduce. Plain SAC, acting on what the delayed link shows it, is trained in the
-same environment as the method it is set against.
+these runs are that benchmark's, whose table in the README they reproduce. Plain SAC, acting
+on what the delayed link shows it, is trained in the same environment as the method it is set
+against.
 
 BPQL (Kim et al., 2023) learns its critic on the true state, in hindsight, and acts on the
 augmented one; it needs a constant delay, so it runs behind the playout buffer. The
