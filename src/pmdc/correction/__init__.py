@@ -1,5 +1,6 @@
-"""Delay correction: SBSP, ABSP, the PMDC wrapper and the teleop layout's predictive PD."""
+"""Delay correction: SBSP, ABSP, the PMDC wrapper, the teleop predictive and forecast PDs."""
 
+from pmdc.correction.forecast import ForecastPD, OperatorForecaster, record_operator
 from pmdc.correction.predictors import ABSP, SBSP, KnownPart, StatePredictor
 from pmdc.correction.teleop import PredictivePD
 from pmdc.correction.wrappers import PREDICTORS, PredictiveDelayCorrection
@@ -8,8 +9,11 @@ __all__ = [
     "ABSP",
     "PREDICTORS",
     "SBSP",
+    "ForecastPD",
     "KnownPart",
+    "OperatorForecaster",
     "PredictiveDelayCorrection",
     "PredictivePD",
     "StatePredictor",
+    "record_operator",
 ]

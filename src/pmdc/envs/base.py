@@ -18,7 +18,12 @@ import gymnasium as gym
 import numpy as np
 
 from pmdc.envs import teleop
-from pmdc.envs.operators import LocalObservation, OperatorLike, ResettableOperator
+from pmdc.envs.operators import (
+    LocalObservation,
+    OperatorLike,
+    ResettableOperator,
+    fork_operator,
+)
 from pmdc.envs.pd import GainBounds, pd_action
 from pmdc.validation import check_choice, check_integer
 
@@ -193,6 +198,38 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         """The local end effector's position (m) and velocity (m/s) now, at the local site."""
         return self._arm_state("local")
 
+    def operator_futures(self, steps: int, samples: int, rng: np.random.Generator) -> np.ndarray:
+        """Where the operator's hand may be after each of the next ``steps`` steps, sampled.
+
+        Each sample runs the local arm on from now under a fork of the operator
+        (:func:`~pmdc.envs.operators.fork_operator`: its state now, its coming random draws
+        from ``rng``), holding still after the operator's episode as :meth:`step` does; the
+        local arm is put back as it was, so the episode goes on unchanged. The remote plays no
+        part: the local site does not depend on it.
+
+        Returns:
+            The local end effector's positions (m), ``(samples, steps, 3)``.
+
+        Raises:
+            ValueError: for ``steps`` or ``samples`` below 1.
+        """
+        check_integer("steps", steps, minimum=1)
+        check_integer("samples", samples, minimum=1)
+        saved = self._local_checkpoint()
+        futures = np.empty((samples, steps, 3))
+        for sample in range(samples):
+            operator = fork_operator(self.operator, rng)
+            observation = self._local_observation
+            for ahead in range(steps):
+                if self._steps + ahead >= self.episode_steps:
+                    action = np.zeros(self.local_action_size)
+                else:
+                    action = np.asarray(operator(observation), dtype=np.float64)
+                observation = self._step_local(action)
+                futures[sample, ahead] = self._arm_state("local")[0]
+            self._local_restore(saved)
+        return futures
+
     @property
     def latest_observation(self) -> np.ndarray:
         """The observation the last ``reset`` or ``step`` returned (read it, do not change it).
@@ -210,6 +247,18 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
     @abstractmethod
     def _step_arms(self, local_action: np.ndarray, remote_action: np.ndarray) -> LocalObservation:
         """Advance both arms one control period; return the new local observation."""
+
+    @abstractmethod
+    def _local_checkpoint(self) -> Any:
+        """The local arm's whole state, for :meth:`_local_restore` (the remote's is not in it)."""
+
+    @abstractmethod
+    def _local_restore(self, checkpoint: Any) -> None:
+        """Put the local arm back into a state :meth:`_local_checkpoint` took."""
+
+    @abstractmethod
+    def _step_local(self, local_action: np.ndarray) -> LocalObservation:
+        """Advance the local arm alone one control period; return its new observation."""
 
     @abstractmethod
     def _arm_state(self, arm: str) -> tuple[np.ndarray, np.ndarray]:

@@ -207,9 +207,30 @@ class LocalRemotePushEnv(LocalRemoteEnv):
 
     def _step_arms(self, local_action: np.ndarray, remote_action: np.ndarray) -> LocalObservation:
         remote_command = np.append(remote_action, 0.0)  # the gripper stays blocked
-        for arm, command in (("local", local_action), ("remote", remote_command)):
-            self._last[arm], *_ = self._sims[arm].step(command)
+        self._last["remote"], *_ = self._sims["remote"].step(remote_command)
+        return self._step_local(local_action)
+
+    def _step_local(self, local_action: np.ndarray) -> LocalObservation:
+        self._last["local"], *_ = self._sims["local"].step(local_action)
         return self._last["local"]
+
+    def _local_checkpoint(self) -> tuple[np.ndarray, LocalObservation]:
+        """MuJoCo's integration state of the local simulation, and its last observation."""
+        import mujoco
+
+        sim = self._sims["local"]
+        signature = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(sim.model, signature))
+        mujoco.mj_getState(sim.model, sim.data, state, signature)
+        return state, self._last["local"]
+
+    def _local_restore(self, checkpoint: tuple[np.ndarray, LocalObservation]) -> None:
+        import mujoco
+
+        sim = self._sims["local"]
+        state, self._last["local"] = checkpoint
+        mujoco.mj_setState(sim.model, sim.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(sim.model, sim.data)  # positions derived from the state, as after a step
 
     def _arm_state(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
         observation = self._last[arm]["observation"]

@@ -16,6 +16,7 @@ The paper's operator was a pre-trained SAC policy that its code does not ship. O
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -405,6 +406,22 @@ class TrajectoryOperator:
         action = self.actions[self._step]
         self._step += 1
         return action
+
+
+def fork_operator(operator: OperatorLike, rng: np.random.Generator) -> OperatorLike:
+    """A copy of ``operator`` in its present state whose random draws from now on come from ``rng``.
+
+    A sample of what the operator may do next: the copy knows what the operator holds now (a
+    push's phase; a :class:`HumanLikeOperator`'s episode speed and the pause or hesitation it is
+    in) but draws its coming pauses, hesitations and noise afresh. An operator that drew its
+    whole episode at reset (:class:`PathOperator`, :class:`RandomReachOperator`, a trajectory)
+    is copied with that plan, so its copy knows the rest of the episode. The original is left
+    untouched.
+    """
+    forked = copy.deepcopy(operator)
+    if isinstance(forked, HumanLikeOperator):
+        forked._rng = rng
+    return forked
 
 
 #: The operators an environment builds by name; a trajectory file or a callable also works.

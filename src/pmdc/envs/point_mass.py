@@ -170,9 +170,23 @@ class LocalRemotePointMassEnv(LocalRemoteEnv):
         return self._local_obs()
 
     def _step_arms(self, local_action: np.ndarray, remote_action: np.ndarray) -> LocalObservation:
-        for arm, action in (("local", local_action[:3]), ("remote", remote_action)):
-            self._state[arm] = self.dynamics.step(*self._state[arm], action, self.substeps)
+        self._state["remote"] = self.dynamics.step(
+            *self._state["remote"], remote_action, self.substeps
+        )
+        return self._step_local(local_action)
+
+    def _step_local(self, local_action: np.ndarray) -> LocalObservation:
+        self._state["local"] = self.dynamics.step(
+            *self._state["local"], local_action[:3], self.substeps
+        )
         return self._local_obs()
+
+    def _local_checkpoint(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._arm_state("local")
+
+    def _local_restore(self, checkpoint: tuple[np.ndarray, np.ndarray]) -> None:
+        position, velocity = checkpoint
+        self._state["local"] = (position.copy(), velocity.copy())
 
     def _local_obs(self) -> LocalObservation:
         position, velocity = self._state["local"]
