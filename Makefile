@@ -33,7 +33,7 @@ SWEEP ?= paper
 results: install
 	test -f runs/$(SWEEP)/sweep.json || { echo "make results: no sweep in runs/$(SWEEP)" >&2; exit 1; }
 	rm -rf results/$(SWEEP).tmp && mkdir -p results/$(SWEEP).tmp
-	tar -C runs/$(SWEEP) --exclude=checkpoints --exclude=tensorboard --exclude=ensemble.pt --exclude=.lock \
+	tar -C runs/$(SWEEP) --exclude=checkpoints --exclude=tensorboard --exclude=ensemble.pt --exclude=forecaster.pt --exclude=.lock \
 		--exclude='*.tmp' --exclude=REPORT.md --exclude='*.png' -cf - . | tar -C results/$(SWEEP).tmp -xf -
 	rm -rf results/$(SWEEP) && mv results/$(SWEEP).tmp results/$(SWEEP)
 	$(BIN)/pmdc report results/$(SWEEP) $(if $(filter paper,$(SWEEP)),--update README.md)

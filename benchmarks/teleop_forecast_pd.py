@@ -40,7 +40,12 @@ import numpy as np
 import torch
 
 import pmdc
-from pmdc.correction.forecast import ForecastPD, OperatorForecaster, record_operator
+from pmdc.correction.forecast import (
+    ForecastPD,
+    OperatorForecaster,
+    horizons_to_try,
+    record_operator,
+)
 from pmdc.delays import PRESETS, parse_delay
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, run_episodes
 from pmdc.experiments.evaluation import episode_seed, evaluate, evaluation_seed
@@ -84,12 +89,6 @@ def forecast_error(forecaster: OperatorForecaster, held_out: np.ndarray, ahead: 
     }
 
 
-def horizons_to_try(alpha: int) -> list[int]:
-    """About a dozen horizons from 1 to ``alpha + 1 + EXTRA_HORIZON``, ``alpha + 1`` among them."""
-    spread = np.linspace(1, alpha + 1 + EXTRA_HORIZON, 12).round().astype(int)
-    return sorted({*spread.tolist(), alpha + 1})
-
-
 def sweep_rows(sweep: Path | None, delay: str, seed: int) -> dict[str, float]:
     found = {}
     for path in sorted((sweep or Path("/nonexistent")).glob(f"*/{delay}/seed-{seed}/{SUMMARY}")):
@@ -109,7 +108,9 @@ def cell(delay: str, forecaster: OperatorForecaster, seed: int) -> dict[str, Any
 
     gains = [[kp, kd, tuning(kp, kd, alpha + 1)] for kp in KP_GRID for kd in KD_GRID]
     kp, kd, _ = min(gains, key=lambda point: point[2])
-    tried = [[horizon, tuning(kp, kd, horizon)] for horizon in horizons_to_try(alpha)]
+    tried = [
+        [horizon, tuning(kp, kd, horizon)] for horizon in horizons_to_try(alpha, EXTRA_HORIZON)
+    ]
     horizon, _ = min(tried, key=lambda point: point[1])
     evaluation = evaluate(
         env, ForecastPD(env, forecaster, kp, kd, int(horizon)), EVAL_EPISODES, seed

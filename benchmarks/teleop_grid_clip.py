@@ -22,9 +22,11 @@ from typing import Any
 import numpy as np
 
 import pmdc
+from pmdc.experiments import forecasting, predictive
 from pmdc.experiments.baseline import FixedGainRunConfig
 from pmdc.experiments.evaluation import evaluation_seed
-from pmdc.experiments.predictive import PredictivePDRunConfig, replay
+from pmdc.experiments.forecasting import ForecastPDRunConfig
+from pmdc.experiments.predictive import PredictivePDRunConfig
 from pmdc.experiments.report import collect
 from pmdc.experiments.report.collect import Cells
 from pmdc.experiments.report.tables import method_label
@@ -52,7 +54,9 @@ def classical_policy(
 ) -> tuple[Any, Any]:
     """A classical row's rendering environment and its tuned policy."""
     if isinstance(config, PredictivePDRunConfig):
-        return replay(config, run, render_mode="rgb_array", **extra)
+        return predictive.replay(config, run, render_mode="rgb_array", **extra)
+    if isinstance(config, ForecastPDRunConfig):
+        return forecasting.replay(config, run, render_mode="rgb_array", **extra)
     assert isinstance(config, FixedGainRunConfig)
     env = pmdc.make_env(
         config.env_id, delay=config.delay, render_mode="rgb_array", **extra, **config.env.kwargs()
@@ -94,9 +98,11 @@ def main() -> None:
     label = f"{method_label(grid, classical)} (Kp {summary['kp']:g}, Kd {summary['kd']:g})"
     if isinstance(config, PredictivePDRunConfig):
         label = label[:-1] + f", lead {summary['lead_steps']:g})"
+    if isinstance(config, ForecastPDRunConfig):
+        label = label[:-1] + f", horizon {summary['horizon']})"
     try:
         env, policy = classical_policy(config, args.sweep / name, summary, extra)
-    except ValueError as error:  # a published copy keeps no ensemble to replay
+    except ValueError as error:  # a published copy keeps no ensemble or forecaster to replay
         parser.error(f"{error}; make the clip from the sweep's own directory")
     reference, reference_error = render(env, policy, episode, label)
 

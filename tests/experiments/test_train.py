@@ -168,14 +168,19 @@ def test_an_interrupted_run_leaves_a_directory_that_resumes(
         *(["--parallel-env"] if parallel else []),
     ]
     process = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not (run / "checkpoints" / "latest.pt").exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.0)
-    children = _children(process.pid)
-    assert bool(children) == parallel  # the environment's process (and spawn's tracker)
-    process.send_signal(getattr(signal, signal_name))
-    _, err = process.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 60
+        while not (run / "checkpoints" / "latest.pt").exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(1.0)
+        children = _children(process.pid)
+        assert bool(children) == parallel  # the environment's process (and spawn's tracker)
+        process.send_signal(getattr(signal, signal_name))
+        _, err = process.communicate(timeout=60)
+    finally:  # a failed check must not leave a 100,000-step run behind
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
     if signal_name == "SIGINT":
         assert process.returncode == 130 and "continue with --resume" in err
         assert "Traceback" not in err

@@ -66,6 +66,18 @@ def record_operator(system: LocalRemoteEnv, seeds: Sequence[int]) -> np.ndarray:
     return np.array(episodes)
 
 
+def horizons_to_try(alpha: int, extra: int = 8) -> list[int]:
+    """About a dozen horizons from 1 to ``alpha + 1 + extra``, the landing (``alpha + 1``) too.
+
+    What a tuner tries behind the playout buffer, where a packet lands ``alpha`` steps after it
+    leaves: the tuned horizon has fallen short of the landing (the README's forecast PD).
+    """
+    check_integer("alpha", alpha, minimum=0)
+    check_integer("extra", extra, minimum=0)
+    spread = np.linspace(1, alpha + 1 + extra, 12).round().astype(int)
+    return sorted({*spread.tolist(), alpha + 1})
+
+
 class OperatorForecaster:
     """A network from the local part now to the hand's displacement at each horizon.
 

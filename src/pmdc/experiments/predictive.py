@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -93,28 +94,7 @@ class PredictivePDRunConfig:
     pmdc: PMDCConfig = field(default_factory=PMDCConfig)
 
     def __post_init__(self) -> None:
-        spec = parse_delay(self.delay)
-        if spec.layout != "teleop":
-            raise ValueError(
-                f"delay must be in the teleoperation layout for a predictive PD (its setpoint "
-                f"crosses the link), got {self.delay!r}"
-            )
-        check_method_delay("pmdc", spec, self.env.control_period_ms, "buffer")
-        object.__setattr__(self, "delay", spec.text)
-        env = dataclasses.replace(self.env, command="gains+setpoint", controller="buffer")
-        object.__setattr__(self, "env", env)
-        if self.env_id not in pmdc.ENV_IDS:
-            raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {self.env_id!r}")
-        check_seed("seed", self.seed)
-        for name in ("tuning_episodes", "eval_episodes", "learn_steps"):
-            check_integer(name, getattr(self, name), minimum=1)
-        for name in ("kp_grid", "kd_grid", "lead_grid"):
-            if not getattr(self, name):
-                raise ValueError(f"{name} must be non-empty, got {list(getattr(self, name))}")
-        bounds = GainBounds()  # both systems' bounds
-        for kp in self.kp_grid:
-            for kd in self.kd_grid:
-                bounds.action_from_gains(kp, kd)
+        check_buffered_row(self, "a predictive PD", ("learn_steps",), ("lead_grid",))
         if any(not (0 <= lead < float("inf")) for lead in self.lead_grid):
             raise ValueError(f"lead_grid must hold numbers >= 0, got {list(self.lead_grid)}")
         if not 0 <= self.offset_noise < float("inf"):
@@ -123,6 +103,44 @@ class PredictivePDRunConfig:
     def as_dict(self) -> dict[str, Any]:
         """The resolved configuration, as ``config.json`` stores it (``method`` is the row's)."""
         return {"method": ROW, **dataclasses.asdict(self)}
+
+
+def check_buffered_row(
+    config: Any, what: str, counts: Sequence[str] = (), grids: Sequence[str] = ()
+) -> None:
+    """Check and complete a buffered model-based row's settings, before anything runs.
+
+    The checks the predictive and the forecast PD's rows share: a delay in the teleoperation
+    layout whose forward link a playout buffer makes constant, a known system, a seed, the
+    episode counts and ``counts`` at least 1, the gain grids and ``grids`` non-empty, every gain
+    pair within the bounds. The delay's text replaces its name, and the system's settings get
+    ``command="gains+setpoint"`` and ``controller="buffer"``.
+
+    Raises:
+        ValueError: naming the setting, its value and what is allowed.
+    """
+    spec = parse_delay(config.delay)
+    if spec.layout != "teleop":
+        raise ValueError(
+            f"delay must be in the teleoperation layout for {what} (its setpoint crosses the "
+            f"link), got {config.delay!r}"
+        )
+    check_method_delay("pmdc", spec, config.env.control_period_ms, "buffer")
+    object.__setattr__(config, "delay", spec.text)
+    env = dataclasses.replace(config.env, command="gains+setpoint", controller="buffer")
+    object.__setattr__(config, "env", env)
+    if config.env_id not in pmdc.ENV_IDS:
+        raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {config.env_id!r}")
+    check_seed("seed", config.seed)
+    for name in ("tuning_episodes", "eval_episodes", *counts):
+        check_integer(name, getattr(config, name), minimum=1)
+    for name in ("kp_grid", "kd_grid", *grids):
+        if not getattr(config, name):
+            raise ValueError(f"{name} must be non-empty, got {list(getattr(config, name))}")
+    bounds = GainBounds()  # both systems' bounds
+    for kp in config.kp_grid:
+        for kd in config.kd_grid:
+            bounds.action_from_gains(kp, kd)
 
 
 def run_predictive_pd(config: PredictivePDRunConfig, out: str | os.PathLike[str]) -> dict[str, Any]:
@@ -201,6 +219,23 @@ def _ensemble(env: PredictiveDelayCorrection) -> EnsembleDynamics:
     return model
 
 
+def tune_gains_then(
+    error: Callable[[float, float, float], float],
+    kp_grid: Sequence[float],
+    kd_grid: Sequence[float],
+    first: float,
+    grid: Sequence[float],
+) -> tuple[list[list[float]], list[list[float]]]:
+    """The gains on their grid at ``first``, then the setting on ``grid`` at the best gains.
+
+    ``error(kp, kd, setting)`` is a tracking error to minimise. Returns every point tried, as
+    ``[kp, kd, error]`` and ``[setting, error]`` rows; the best of each is its minimum.
+    """
+    gains = [[kp, kd, error(kp, kd, first)] for kp in kp_grid for kd in kd_grid]
+    kp, kd, _ = min(gains, key=lambda point: point[2])
+    return gains, [[value, error(kp, kd, value)] for value in grid]
+
+
 def _tune(env: Any, config: PredictivePDRunConfig) -> dict[str, Any]:
     """The gains on the grid with no lead, then the lead at those gains (lowest tracking error).
 
@@ -214,9 +249,8 @@ def _tune(env: Any, config: PredictivePDRunConfig) -> dict[str, Any]:
         seed = config.seed * config.tuning_episodes
         return run_episodes(env, policy, config.tuning_episodes, seed).mean_error
 
-    gains = [[kp, kd, error(kp, kd, 0.0)] for kp in config.kp_grid for kd in config.kd_grid]
+    gains, leads = tune_gains_then(error, config.kp_grid, config.kd_grid, 0.0, config.lead_grid)
     kp, kd, without_lead = min(gains, key=lambda point: point[2])
-    leads = [[lead, error(kp, kd, lead)] for lead in config.lead_grid]
     lead, tuning = min(leads, key=lambda point: point[1])
     return {
         "kp": kp,

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from pmdc.experiments.baseline import run_fixed_gains
+from pmdc.experiments.forecasting import ForecastPDRunConfig, run_forecast_pd
 from pmdc.experiments.grids import (
     GRIDS as GRIDS,
 )  # re-exported: pmdc.experiments.sweep.GRIDS is public
@@ -78,6 +79,8 @@ def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
             train(job.config, run, resume=True, progress=False)
         elif isinstance(job.config, PredictivePDRunConfig):
             run_predictive_pd(job.config, run)
+        elif isinstance(job.config, ForecastPDRunConfig):
+            run_forecast_pd(job.config, run)
         else:
             run_fixed_gains(job.config, run)
     except Exception as error:

@@ -35,6 +35,7 @@ import pmdc
 from pmdc.delays import PRESETS, DelaySpec, parse_delay
 from pmdc.envs.teleop import CONTROLLERS
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, FixedGainRunConfig
+from pmdc.experiments.forecasting import ForecastPDRunConfig
 from pmdc.experiments.predictive import PredictivePDRunConfig
 from pmdc.experiments.settings import SystemConfig
 from pmdc.experiments.train import RunConfig
@@ -45,9 +46,10 @@ from pmdc.validation import check_integer
 #: The most seeds a sweep may ask for (the paper ran 3, its grid here 5).
 MAX_SEEDS = 1_000
 
-#: The reference rows a grid's ``pd_controllers`` may name: the remote's classical rules, and
-#: the predictive PD (:mod:`pmdc.experiments.predictive`).
-PD_CONTROLLERS = (*CONTROLLERS, "predictive")
+#: The reference rows a grid's ``pd_controllers`` may name: the remote's classical rules, the
+#: predictive PD (:mod:`pmdc.experiments.predictive`) and the forecast PD
+#: (:mod:`pmdc.experiments.forecasting`).
+PD_CONTROLLERS = (*CONTROLLERS, "predictive", "forecast")
 
 #: Grid settings a sweep may change between sessions: they do not alter what its runs learn.
 RESUMABLE_CHANGES = ("checkpoint_every",)
@@ -62,7 +64,7 @@ class Job:
     """One run of a sweep: its directory name under the sweep and its configuration."""
 
     name: str
-    config: RunConfig | FixedGainRunConfig | PredictivePDRunConfig
+    config: RunConfig | FixedGainRunConfig | PredictivePDRunConfig | ForecastPDRunConfig
 
     @property
     def steps(self) -> int | None:
@@ -89,8 +91,9 @@ class Grid:
         pd_kd_grid: its Kd values.
         pd_tuning_episodes: its episodes per grid point.
         pd_controllers: the remote's classical rules (:data:`~pmdc.envs.teleop.CONTROLLERS`)
-            that get a fixed-gain PD row each, and ``predictive`` for the predictive PD's row
-            (:mod:`pmdc.experiments.predictive`): ``hold`` is the row ``pd``, any other the row
+            that get a fixed-gain PD row each, ``predictive`` for the predictive PD's row
+            (:mod:`pmdc.experiments.predictive`) and ``forecast`` for the forecast PD's
+            (:mod:`pmdc.experiments.forecasting`): ``hold`` is the row ``pd``, any other the row
             ``pd-<name>`` (``+`` written ``-``); rows other than ``hold`` need every delay in
             the teleoperation layout.
         delay_specs: the specification of each delay name that is not a preset.
@@ -254,7 +257,7 @@ class Grid:
 
     def _reference_row(
         self, controller: str, delay: str, seed: int, system: SystemConfig
-    ) -> FixedGainRunConfig | PredictivePDRunConfig:
+    ) -> FixedGainRunConfig | PredictivePDRunConfig | ForecastPDRunConfig:
         """The reference row of ``controller`` (:data:`PD_CONTROLLERS`) at ``delay``."""
         tuning: dict[str, Any] = {
             "delay": self.spec(delay).text,
@@ -267,6 +270,8 @@ class Grid:
         }
         if controller == "predictive":
             return PredictivePDRunConfig(**tuning, env=system)
+        if controller == "forecast":
+            return ForecastPDRunConfig(**tuning, env=system)
         # A fixed-gain row commands its gains alone, whatever the learners do.
         fixed = dataclasses.replace(system, controller=controller, command="gains")
         return FixedGainRunConfig(**tuning, env=fixed)

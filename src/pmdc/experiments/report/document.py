@@ -92,7 +92,7 @@ def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
         "Tracking error against the operator's current position (mm, over the operator's "
         "episode): the interquartile mean over seeds of each run's mean, with its 95% bootstrap "
         "interval; the best classical controller at each delay (the lowest of the reference "
-        "rows: the fixed-gain PDs and the predictive PD) in bold:",
+        "rows: the fixed-gain PDs, the predictive PD and the forecast PD) in bold:",
         "",
         *mark("teleop-tracking", teleop.table_tracking(grid, cells)),
         "",

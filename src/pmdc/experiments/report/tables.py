@@ -42,6 +42,7 @@ LABELS = {
     "pd-buffer": "PD, playout buffer",
     "pd-buffer-extrapolation": "PD, buffer + extrapolation",
     "pd-predictive": "predictive PD (ensemble, buffer)",
+    "pd-forecast": "forecast PD (direct forecast, buffer)",
 }
 
 

@@ -2,12 +2,13 @@
 
 Every figure is in millimetres of tracking error against the operator's current position over
 the operator's episode (``eval_tracking_error``), lower is better. The best classical controller
-at a delay is the reference row (a fixed-gain PD, or the predictive PD, whose ensemble predicts
-the operator: :mod:`pmdc.experiments.predictive`) with the lowest interquartile mean there; a
-learned method is
-scored against it by the change in interquartile mean, the probability that one of its runs
-tracks better than one of the controller's, and the exact Mann-Whitney p-value (5 seeds against
-5 can reach 0.008 at best). The goal's table checks issue 18's goal cell by cell.
+at a delay is the reference row (a fixed-gain PD; the predictive PD, whose ensemble predicts
+the operator, :mod:`pmdc.experiments.predictive`; or the forecast PD, whose forecaster learns
+the operator directly, :mod:`pmdc.experiments.forecasting`) with the lowest interquartile mean
+there; a learned method is scored against it by the change in interquartile mean, the
+probability that one of its runs tracks better than one of the controller's, and the exact
+Mann-Whitney p-value (5 seeds against 5 can reach 0.008 at best). The goal's table checks
+issue 18's goal cell by cell.
 """
 
 from __future__ import annotations
