@@ -167,7 +167,14 @@ def test_an_interrupted_run_leaves_a_directory_that_resumes(
         str(run),
         *(["--parallel-env"] if parallel else []),
     ]
-    process = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+    # As from a terminal: a runner started in the background (`cmd &` in a script) ignores
+    # SIGINT, and a child would inherit that.
+    process = subprocess.Popen(
+        argv,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         deadline = time.monotonic() + 60
         while not (run / "checkpoints" / "latest.pt").exists() and time.monotonic() < deadline:

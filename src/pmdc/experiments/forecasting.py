@@ -39,9 +39,9 @@ from pmdc.delays import parse_delay
 from pmdc.delays.channel import constant_delay_steps
 from pmdc.envs.base import LocalRemoteEnv
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, reference_directory, run_episodes
-from pmdc.experiments.evaluation import episode_seed, evaluate
-from pmdc.experiments.predictive import check_buffered_row, tune_gains_then
-from pmdc.experiments.rundir import EVALUATION, SUMMARY, atomic_path, atomic_write_json, read_json
+from pmdc.experiments.evaluation import episode_seed
+from pmdc.experiments.predictive import check_buffered_row, finish_model_row, tune_gains_then
+from pmdc.experiments.rundir import SUMMARY, read_json
 from pmdc.experiments.settings import SystemConfig
 from pmdc.learning.nets import fast_cpu_settings
 from pmdc.validation import check_integer
@@ -116,22 +116,15 @@ def run_forecast_pd(config: ForecastPDRunConfig, out: str | os.PathLike[str]) ->
             forecaster, losses = _fit(env, config)
             tuned = _tune(env, forecaster, config)
             policy = ForecastPD(env, forecaster, tuned["kp"], tuned["kd"], tuned["horizon"])
-            evaluation = evaluate(env, policy, config.eval_episodes, config.seed)
-            evaluation.save(directory / EVALUATION)
-            with atomic_path(directory / FORECASTER) as temporary:
-                torch.save(forecaster.state_dict(), temporary)
-            summary = {
-                "steps": 0,
+            figures = {
                 "record_episodes": config.record_episodes,
-                "wall_time": time.perf_counter() - start,
                 **tuned,
                 "forecaster_loss": float(np.mean(losses[-5:])),
-                **evaluation.summary(),
             }
-            atomic_write_json(directory / SUMMARY, summary)
+            weights = (FORECASTER, forecaster.state_dict())
+            return finish_model_row(directory, env, policy, config, weights, start, figures)
     finally:
         env.close()
-    return summary
 
 
 def replay(

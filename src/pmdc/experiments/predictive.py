@@ -158,21 +158,45 @@ def run_predictive_pd(config: PredictivePDRunConfig, out: str | os.PathLike[str]
             env.learn = False
             tuned = _tune(env, config)
             policy = PredictivePD(env, tuned["kp"], tuned["kd"], tuned["lead_steps"])
-            evaluation = evaluate(env, policy, config.eval_episodes, config.seed)
-            evaluation.save(directory / EVALUATION)
-            with atomic_path(directory / ENSEMBLE) as temporary:
-                torch.save(_ensemble(env).state_dict(), temporary)
-            summary = {
-                "steps": 0,
+            figures = {
                 "learn_steps": config.learn_steps,
-                "wall_time": time.perf_counter() - start,
                 **tuned,
                 "model_loss": float(np.mean(losses[-20:])) if losses else float("nan"),
-                **evaluation.summary(),
             }
-            atomic_write_json(directory / SUMMARY, summary)
+            weights = (ENSEMBLE, _ensemble(env).state_dict())
+            return finish_model_row(directory, env, policy, config, weights, start, figures)
     finally:
         env.close()
+
+
+def finish_model_row(
+    directory: Path,
+    env: Any,
+    policy: Callable[[np.ndarray], np.ndarray],
+    config: Any,
+    weights: tuple[str, dict[str, Any]],
+    start: float,
+    figures: dict[str, Any],
+) -> dict[str, Any]:
+    """Evaluate a tuned model-based row and write its files; its summary.
+
+    The predictive and the forecast PD's rows end alike: the policy is evaluated on the seed's
+    held-out episodes (``evaluation.npz``), the model's weights are saved (``weights``: the
+    file's name and the state), and ``summary.json`` is written last with ``figures``, the
+    wall time since ``start`` and the evaluation's figures.
+    """
+    evaluation = evaluate(env, policy, config.eval_episodes, config.seed)
+    evaluation.save(directory / EVALUATION)
+    name, state = weights
+    with atomic_path(directory / name) as temporary:
+        torch.save(state, temporary)
+    summary = {
+        "steps": 0,
+        "wall_time": time.perf_counter() - start,
+        **figures,
+        **evaluation.summary(),
+    }
+    atomic_write_json(directory / SUMMARY, summary)
     return summary
 
 
