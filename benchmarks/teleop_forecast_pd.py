@@ -49,6 +49,7 @@ from pmdc.correction.forecast import (
 from pmdc.delays import PRESETS, parse_delay
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, run_episodes
 from pmdc.experiments.evaluation import episode_seed, evaluate, evaluation_seed
+from pmdc.experiments.predictive import tune_gains_then
 from pmdc.experiments.rundir import SUMMARY, atomic_write_json
 from pmdc.learning.nets import fast_cpu_settings
 
@@ -102,15 +103,13 @@ def cell(delay: str, forecaster: OperatorForecaster, seed: int) -> dict[str, Any
     env = pmdc.make_env(ENV, delay=delay, method="sac", seed=seed, controller="buffer", **SYSTEM)
     alpha = alpha_of(delay)
 
-    def tuning(kp: float, kd: float, horizon: int) -> float:
-        policy = ForecastPD(env, forecaster, kp, kd, horizon)
+    def tuning(kp: float, kd: float, horizon: float) -> float:
+        policy = ForecastPD(env, forecaster, kp, kd, int(horizon))
         return run_episodes(env, policy, TUNING_EPISODES, seed * TUNING_EPISODES).mean_error
 
-    gains = [[kp, kd, tuning(kp, kd, alpha + 1)] for kp in KP_GRID for kd in KD_GRID]
+    horizons = horizons_to_try(alpha, EXTRA_HORIZON)
+    gains, tried = tune_gains_then(tuning, KP_GRID, KD_GRID, alpha + 1, horizons)
     kp, kd, _ = min(gains, key=lambda point: point[2])
-    tried = [
-        [horizon, tuning(kp, kd, horizon)] for horizon in horizons_to_try(alpha, EXTRA_HORIZON)
-    ]
     horizon, _ = min(tried, key=lambda point: point[1])
     evaluation = evaluate(
         env, ForecastPD(env, forecaster, kp, kd, int(horizon)), EVAL_EPISODES, seed
