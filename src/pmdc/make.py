@@ -22,10 +22,22 @@ from pmdc.envs.teleop import CONTROLLERS, LocalSite
 #: and the delays (``asac-no-age``: the actions only), ``pmdc`` and ``pmdc-absp`` see the predicted
 #: state and the actions of the stochastic range; ``bpql`` acts on A-SAC's view with a critic on
 #: the true state, learnt in hindsight, and ``conservative-bpql`` does so behind a channel that
-#: holds both directions at their largest delay (:mod:`pmdc.delays.hindsight`).
-METHODS = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp", "bpql", "conservative-bpql")
-#: The methods whose predictor or critic needs the action delay constant.
-CONSTANT_DELAY_METHODS = ("pmdc", "pmdc-absp", "bpql")
+#: holds both directions at their largest delay (:mod:`pmdc.delays.hindsight`);
+#: ``forecast-residual`` sees the local site's view with a forecast PD's packet as its zero action
+#: (:mod:`pmdc.correction.residual`).
+METHODS = (
+    "sac",
+    "asac",
+    "asac-no-age",
+    "pmdc",
+    "pmdc-absp",
+    "bpql",
+    "conservative-bpql",
+    "forecast-residual",
+)
+#: The methods whose predictor or critic needs the action delay constant (the forecast PD's
+#: horizon is tuned behind the playout buffer, where a packet lands a fixed alpha steps later).
+CONSTANT_DELAY_METHODS = ("pmdc", "pmdc-absp", "bpql", "forecast-residual")
 
 
 def check_method_delay(
@@ -74,6 +86,7 @@ def make_env(
     method: str = "sac",
     seed: int | None = None,
     pmdc_kwargs: dict[str, Any] | None = None,
+    residual_kwargs: dict[str, Any] | None = None,
     **env_kwargs: Any,
 ) -> gym.Env[Any, Any]:
     """Build ``env_id`` behind the delay channel, seen through ``method``'s view.
@@ -87,11 +100,17 @@ def make_env(
             ``"asac-no-age"`` (the augmented view without them), ``"pmdc"`` (SBSP prediction),
             ``"pmdc-absp"`` (ABSP prediction), ``"bpql"`` (the augmented view, with the true
             transitions in ``info["hindsight"]``) or ``"conservative-bpql"`` (the same behind a
-            channel holding both directions at their largest delay).
+            channel holding both directions at their largest delay) or ``"forecast-residual"``
+            (the local site's view around a forecast PD, the teleop layout only).
         seed: seeds the first ``reset()`` (environment and channel), the action space and the
             dynamics ensemble of the PMDC methods.
         pmdc_kwargs: passed to :class:`~pmdc.correction.wrappers.PredictiveDelayCorrection`
             (PMDC methods).
+        residual_kwargs: the forecast PD under ``forecast-residual``: its ``forecaster``,
+            ``kp``, ``kd`` and ``horizon`` (:class:`~pmdc.correction.forecast.ForecastPD`), and
+            optionally ``residual_scale`` and ``packets``
+            (:class:`~pmdc.correction.residual.ForecastResidual`);
+            :mod:`pmdc.experiments.residual` fits and tunes them.
         **env_kwargs: passed to ``gymnasium.make``; the delay's ``layout`` is passed as well.
             In the teleop layout, the system's ``controller`` sets the channel's playout buffer
             and the agent acts through :class:`~pmdc.envs.teleop.LocalSite`.
@@ -110,7 +129,18 @@ def make_env(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
+    if (method == "forecast-residual") != (residual_kwargs is not None):
+        raise ValueError(
+            "residual_kwargs (a forecast PD's forecaster, kp, kd and horizon) go with method "
+            f"'forecast-residual' and only with it, got method {method!r} and residual_kwargs "
+            f"{'given' if residual_kwargs is not None else 'missing'}"
+        )
     spec = parse_delay(delay)
+    if method == "forecast-residual" and spec.layout != "teleop":
+        raise ValueError(
+            f"method 'forecast-residual' needs a teleop delay (the forecast PD sends setpoints), "
+            f"got delay {spec.text!r}"
+        )
     period = env_kwargs.get("control_period_ms", DEFAULT_CONTROL_PERIOD_MS)
     check_method_delay(method, spec, period, env_kwargs.get("controller", "hold"))
     try:
@@ -145,6 +175,20 @@ def make_env(
     env: gym.Env[Any, Any]
     if method == "sac":
         env = channel
+    elif method == "forecast-residual":
+        from pmdc.correction.forecast import ForecastPD
+        from pmdc.correction.residual import ForecastResidual
+
+        assert residual_kwargs is not None
+        view = {
+            k: residual_kwargs[k] for k in ("residual_scale", "packets") if k in residual_kwargs
+        }
+        base_kwargs = {k: v for k, v in residual_kwargs.items() if k not in view}
+        try:
+            env = ForecastResidual(channel, ForecastPD(channel, **base_kwargs), **view)
+        except ValueError:
+            channel.close()
+            raise
     elif method == "asac":
         env = augmented_view(channel)
     elif method == "asac-no-age":

@@ -36,7 +36,10 @@ def test_view_sizes_follow_the_delay() -> None:
 
 @pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version")
 @pytest.mark.parametrize("env_id", pmdc.ENV_IDS)
-@pytest.mark.parametrize("method", [*pmdc.METHODS, "stochastic"])
+# forecast-residual needs a fitted forecast PD: tests/correction/test_residual.py checks its view.
+@pytest.mark.parametrize(
+    "method", [*(m for m in pmdc.METHODS if m != "forecast-residual"), "stochastic"]
+)
 @pytest.mark.parametrize("delay", ["none", "paper-250-290"])
 def test_check_env_passes_on_every_view(env_id: str, method: str, delay: str) -> None:
     if method == "stochastic":

@@ -28,7 +28,8 @@ def rows(path: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(file)]
 
 
-@pytest.mark.parametrize("method", pmdc.METHODS)
+# forecast-residual trains on the teleop layout: tests/experiments/test_residual.py.
+@pytest.mark.parametrize("method", [m for m in pmdc.METHODS if m != "forecast-residual"])
 def test_each_method_trains_and_writes_its_run_directory(tmp_path: Path, method: str) -> None:
     summary = train(quick(method=method), tmp_path / method, progress=False)
     run = tmp_path / method

@@ -1,7 +1,8 @@
-"""Delay correction: SBSP, ABSP, the PMDC wrapper, the teleop predictive and forecast PDs."""
+"""Delay correction: SBSP, ABSP, PMDC, the teleop predictive and forecast PDs, its residual."""
 
 from pmdc.correction.forecast import ForecastPD, OperatorForecaster, record_operator
 from pmdc.correction.predictors import ABSP, SBSP, KnownPart, StatePredictor
+from pmdc.correction.residual import ForecastResidual
 from pmdc.correction.teleop import PredictivePD
 from pmdc.correction.wrappers import PREDICTORS, PredictiveDelayCorrection
 
@@ -10,6 +11,7 @@ __all__ = [
     "PREDICTORS",
     "SBSP",
     "ForecastPD",
+    "ForecastResidual",
     "KnownPart",
     "OperatorForecaster",
     "PredictiveDelayCorrection",

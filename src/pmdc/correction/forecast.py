@@ -247,12 +247,15 @@ class ForecastPD:
         check_integer("horizon", horizon, minimum=1, maximum=forecaster.max_horizon)
         self.gain_action = system.gain_bounds.action_from_gains(kp, kd)
         self.kp, self.kd, self.horizon = float(kp), float(kd), int(horizon)
-        self.forecaster = forecaster
-        self._bound = system.offset_bound
+        self.env, self.forecaster = env, forecaster
+        self.offset_bound = system.offset_bound
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """The packet's action: the gains and the offset to the forecast position."""
         local = observation[LOCAL_START:]
-        forecast = self.forecaster.predict(local)[self.horizon - 1]
-        offset = np.clip((forecast - local[:3]) / self._bound, -1.0, 1.0)
+        return self.action_from(local, self.forecaster.predict(local))
+
+    def action_from(self, local: np.ndarray, forecasts: np.ndarray) -> np.ndarray:
+        """The packet's action for the local part and its forecasts (``predict``'s)."""
+        offset = np.clip((forecasts[self.horizon - 1] - local[:3]) / self.offset_bound, -1.0, 1.0)
         return np.concatenate([self.gain_action, offset]).astype(np.float32)

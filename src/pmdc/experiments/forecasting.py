@@ -149,6 +149,30 @@ def replay(
     return env, ForecastPD(env, forecaster, summary["kp"], summary["kd"], summary["horizon"])
 
 
+def fit_and_tune(config: ForecastPDRunConfig) -> tuple[OperatorForecaster, dict[str, Any]]:
+    """The row's forecaster fitted and its gains and horizon tuned, writing nothing.
+
+    What :func:`run_forecast_pd` does before it evaluates (the same forecaster and settings):
+    the base of a ``forecast-residual`` run (:mod:`pmdc.experiments.residual`).
+    """
+    fast_cpu_settings()
+    env = _make_env(config)
+    try:
+        forecaster, _ = _fit(env, config)
+        return forecaster, _tune(env, forecaster, config)
+    finally:
+        env.close()
+
+
+def make_forecaster(config: ForecastPDRunConfig) -> OperatorForecaster:
+    """An untrained forecaster of the row's shape (to load a fitted one's state into)."""
+    env = _make_env(config)
+    try:
+        return _forecaster(env, config)
+    finally:
+        env.close()
+
+
 def _make_env(config: ForecastPDRunConfig, **env_kwargs: Any) -> Any:
     return pmdc.make_env(
         config.env_id,

@@ -19,6 +19,7 @@ import numpy as np
 
 from pmdc.delays import DelaySpec, parse_delay
 from pmdc.experiments.grids import is_pd_row
+from pmdc.experiments.residual import BASE, load_residual_base
 from pmdc.experiments.rundir import CHECKPOINT, CONFIG, SUMMARY, read_json
 from pmdc.experiments.settings import PMDCConfig, SystemConfig
 from pmdc.experiments.train import RunConfig, _load_checkpoint
@@ -65,6 +66,8 @@ class TrainedRun:
         config: its resolved configuration.
         agent: the SAC learner with the checkpoint's networks.
         dynamics: the PMDC ensemble's state (``None`` for the other methods).
+        residual: a ``forecast-residual`` run's forecast PD, as :func:`pmdc.make_env`'s
+            ``residual_kwargs`` (``None`` for the other methods).
         summary: ``summary.json`` of a finished run, else ``None``.
         steps: the environment steps its checkpoint had trained.
     """
@@ -75,6 +78,7 @@ class TrainedRun:
     dynamics: dict[str, Any] | None
     summary: dict[str, Any] | None
     steps: int
+    residual: dict[str, Any] | None = None
 
     def policy(self, observation: np.ndarray) -> np.ndarray:
         """The trained policy's deterministic action."""
@@ -100,6 +104,7 @@ class TrainedRun:
             method=config.method,
             seed=config.seed,
             pmdc_kwargs={**config.pmdc.kwargs(), "learn": False},
+            residual_kwargs=self.residual,
             **{**config.env.kwargs(), **env_kwargs},
         )
         size = int(np.prod(env.observation_space.shape or (0,)))
@@ -131,7 +136,18 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
     if not (directory / CHECKPOINT).is_file():
         raise ValueError(f"run {str(directory)!r} has no checkpoint ({CHECKPOINT}) to load")
     checkpoint = _load_checkpoint(directory / CHECKPOINT)
-    probe = make_env(config.env_id, delay=config.delay, method=config.method, **config.env.kwargs())
+    residual = None
+    if config.method == "forecast-residual":
+        residual = load_residual_base(config, directory)
+        if residual is None:
+            raise ValueError(f"run {str(directory)!r} has no forecast PD ({BASE}) to act around")
+    probe = make_env(
+        config.env_id,
+        delay=config.delay,
+        method=config.method,
+        residual_kwargs=residual,
+        **config.env.kwargs(),
+    )
     try:
         obs_dim = int(np.prod(probe.observation_space.shape or (0,)))
         action_dim = int(np.prod(probe.action_space.shape or (0,)))
@@ -142,5 +158,11 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
     agent.load_state_dict(checkpoint["agent"])
     summary = read_json(directory / SUMMARY) if (directory / SUMMARY).is_file() else None
     return TrainedRun(
-        directory, config, agent, checkpoint["dynamics"], summary, int(checkpoint["steps"])
+        directory,
+        config,
+        agent,
+        checkpoint["dynamics"],
+        summary,
+        int(checkpoint["steps"]),
+        residual,
     )

@@ -44,6 +44,7 @@ from pmdc.delays import parse_delay
 from pmdc.envs.base import substeps_for
 from pmdc.experiments.lockstep import METRIC_COLUMNS, SeedFailures, SeedRun, run_lockstep
 from pmdc.experiments.parallel import EnvProcess, check_can_start
+from pmdc.experiments.residual import residual_base, save_residual_base
 from pmdc.experiments.rundir import (
     CHECKPOINT,
     CONFIG,
@@ -91,6 +92,10 @@ class RunConfig:
             uses two
             cores, and each update samples the replay before the step it overlaps has been
             stored, so a transition is first drawn one update later than otherwise.
+        residual_scale: how far a ``forecast-residual`` agent may move its forecast PD's packet
+            (:class:`~pmdc.correction.residual.ForecastResidual`; that method only).
+        residual_packets: a ``forecast-residual`` agent sees the packets in flight and the
+            observation's age, as A-SAC does (that method only).
         env: the system's keyword arguments.
         sac: SAC's hyper-parameters; ``preset``'s unless given.
         pmdc: the PMDC wrapper's and its ensemble's settings (PMDC methods only).
@@ -107,6 +112,8 @@ class RunConfig:
     checkpoint_every: int = 10_000
     eval_episodes: int = 10
     parallel_env: bool = False
+    residual_scale: float = 0.5
+    residual_packets: bool = True
     env: SystemConfig = field(default_factory=SystemConfig)
     sac: SACConfig = None  # type: ignore[assignment]  # preset's, resolved in __post_init__
     pmdc: PMDCConfig = field(default_factory=PMDCConfig)
@@ -128,6 +135,13 @@ class RunConfig:
         object.__setattr__(self, "delay", spec.text)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
+        scale = self.residual_scale
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale <= 2:
+            raise ValueError(f"residual_scale must be a number in (0, 2], got {scale!r}")
+        if not isinstance(self.residual_packets, bool):
+            raise TypeError(
+                f"residual_packets must be True or False, got {self.residual_packets!r}"
+            )
         if self.sac is None:
             object.__setattr__(self, "sac", SAC_PRESETS[self.preset])
 
@@ -163,6 +177,31 @@ class RunConfig:
     def as_dict(self) -> dict[str, Any]:
         """The resolved configuration, as ``config.json`` stores it."""
         return dataclasses.asdict(self)
+
+
+def _check_residual(config: RunConfig) -> None:
+    """Refuse a ``forecast-residual`` run its forecast PD cannot be fitted for, before any work.
+
+    Checked when the run starts, not in :class:`RunConfig`, whose overrides pass through
+    configurations that set the delay and the system one at a time.
+    """
+    needed = {"env.command": "gains+setpoint", "env.observation": "scene"}
+    if parse_delay(config.delay).layout != "teleop":
+        raise ValueError(
+            f"delay must be a teleop one for method 'forecast-residual' (its forecast PD sends "
+            f"setpoints), got {config.delay!r}"
+        )
+    for key, value in needed.items():
+        if getattr(config.env, key.removeprefix("env.")) != value:
+            raise ValueError(
+                f"{key} must be {value!r} for method 'forecast-residual' (its forecast PD's), "
+                f"got {getattr(config.env, key.removeprefix('env.'))!r}"
+            )
+    if config.parallel_env:
+        raise ValueError(
+            "parallel_env must be False for method 'forecast-residual' (its forecast PD is "
+            "fitted in the training process)"
+        )
 
 
 def _prepare(config: RunConfig, out: Path, *, resume: bool, load: bool) -> dict[str, Any] | None:
@@ -331,6 +370,8 @@ def train_seeds(
     if configs[0].parallel_env:
         check_can_start()
     for config, path in zip(configs, paths, strict=True):
+        if config.method == "forecast-residual":
+            _check_residual(config)
         _prepare(config, path, resume=resume, load=False)  # every check before the first write
     created = [not path.exists() for path in paths]
     try:
@@ -394,13 +435,19 @@ def _train_held(
     if pending:
         fast_cpu_settings()
         envs: list[Any] = []
+        bases: list[dict[str, Any] | None] = []
         try:
-            for _, config, _, _ in pending:  # before the first write: a failure writes nothing
-                envs.append(_build_env(config))
+            for _, config, path, _ in pending:  # before the first write: a failure writes nothing
+                bases.append(
+                    residual_base(config, path) if config.method == "forecast-residual" else None
+                )
+                envs.append(_build_env(config, bases[-1]))
             runs = []
-            for (_, config, path, checkpoint), env in zip(pending, envs, strict=True):
+            for (_, config, path, checkpoint), env, base in zip(pending, envs, bases, strict=True):
                 (path / SUMMARY).unlink(missing_ok=True)  # a finished run extended is unfinished
                 atomic_write_json(path / CONFIG, config.as_dict())  # first: now a run's directory
+                if base is not None:
+                    save_residual_base(path, base)
                 (path / CHECKPOINT).parent.mkdir(exist_ok=True)
                 runs.append(SeedRun(config, path, checkpoint, env))
             run_lockstep(runs, progress)
@@ -417,11 +464,12 @@ def _train_held(
     return [summaries[index] for index in range(len(configs))]
 
 
-def _build_env(config: RunConfig) -> Any:
+def _build_env(config: RunConfig, residual_kwargs: dict[str, Any] | None = None) -> Any:
     """The seed's environment; PMDC's ensemble training deferred to the lockstep loop.
 
     With ``parallel_env`` the environment steps in a process of its own, where its ensemble
-    trains itself.
+    trains itself. ``residual_kwargs``: a ``forecast-residual`` run's forecast PD
+    (:func:`pmdc.experiments.residual.residual_base`).
     """
     pmdc_kwargs = config.pmdc.kwargs()
     if config.method.startswith("pmdc") and not config.parallel_env:
@@ -433,6 +481,7 @@ def _build_env(config: RunConfig) -> Any:
         method=config.method,
         seed=config.seed,
         pmdc_kwargs=pmdc_kwargs,
+        residual_kwargs=residual_kwargs,
         **config.env.kwargs(),
     )
 

@@ -37,6 +37,7 @@ LABELS = {
     "sac": "SAC",
     "bpql": "BPQL",
     "conservative-bpql": "conservative agent (BPQL)",
+    "forecast-residual": "residual SAC on the forecast PD",
     "pd": "fixed-gain PD, grid-tuned",
     "pd-extrapolation": "PD, extrapolation",
     "pd-buffer": "PD, playout buffer",
