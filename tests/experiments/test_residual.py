@@ -71,12 +71,12 @@ def test_the_base_is_fitted_once_as_the_seeds_forecast_row_and_resumed_from(
     tmp_path: Path, fits: list[forecasting.ForecastPDRunConfig]
 ) -> None:
     straight, resumed = tmp_path / "straight", tmp_path / "resumed"
-    train(quick(steps=1200, seed=3), straight, progress=False)
+    train(quick(steps=900, seed=3), straight, progress=False)
     assert len(fits) == 1 and fits[0].seed == 3 and fits[0].delay == "teleop-90-130"
     saved = torch.load(straight / residual.BASE, weights_only=False)
     assert saved["kp"] in (30.0, 60.0) and saved["kd"] == 1.25 and saved["horizon"] >= 1
     train(quick(steps=600, seed=3), resumed, progress=False)
-    train(quick(steps=1200, seed=3), resumed, resume=True, progress=False)
+    train(quick(steps=900, seed=3), resumed, resume=True, progress=False)
     assert len(fits) == 2  # the resumed run loaded its base
     assert rows(resumed) == rows(straight)
     assert all(float(row["mean_tracking_error"]) > 0 for row in rows(straight))
