@@ -27,6 +27,13 @@ from pmdc.correction.forecast import LOCAL_START, ForecastPD
 from pmdc.delays.views import channel_of, initial_action_of
 
 
+def check_residual_scale(value: Any) -> float:
+    """``residual_scale`` as a float, or a one-line ``ValueError``: a number in (0, 2]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 2.0:
+        raise ValueError(f"residual_scale must be a number in (0, 2], got {value!r}")
+    return float(value)
+
+
 class ForecastResidual(
     gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray], gym.utils.RecordConstructorArgs
 ):
@@ -74,12 +81,7 @@ class ForecastResidual(
             self, residual_scale=residual_scale, packets=packets
         )
         gym.Wrapper.__init__(self, env)
-        if (
-            isinstance(residual_scale, bool)
-            or not isinstance(residual_scale, (int, float))
-            or not 0.0 < residual_scale <= 2.0
-        ):
-            raise ValueError(f"residual_scale must be a number in (0, 2], got {residual_scale!r}")
+        scale = check_residual_scale(residual_scale)
         if base.env is not env:
             raise ValueError("base must be a ForecastPD built on the env it wraps")
         space = env.observation_space
@@ -95,9 +97,9 @@ class ForecastResidual(
             high=np.concatenate([space.high, np.full(extra, np.inf)]),
             dtype=np.float64,
         )
-        self.base, self.residual_scale, self.packets = base, float(residual_scale), bool(packets)
+        self.base, self.residual_scale, self.packets = base, scale, bool(packets)
         self._base_action = np.zeros(size, dtype=np.float32)
-        self._sent: deque[np.ndarray] = deque(maxlen=max(self._in_flight, 1))
+        self._sent: deque[np.ndarray] = deque(maxlen=self._in_flight)  # empty without packets
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -132,5 +134,5 @@ class ForecastResidual(
         parts = [observation, self._base_action, moved.reshape(-1)]
         if self.packets:
             age = info.get("observation_age", 0) / self._oldest_age
-            parts += [*list(self._sent)[-self._in_flight :], np.array([age])]
+            parts += [*self._sent, np.array([age])]
         return np.concatenate(parts)

@@ -40,6 +40,7 @@ from typing import Any
 import torch
 
 import pmdc
+from pmdc.correction.residual import check_residual_scale
 from pmdc.delays import parse_delay
 from pmdc.envs.base import substeps_for
 from pmdc.experiments.lockstep import METRIC_COLUMNS, SeedFailures, SeedRun, run_lockstep
@@ -135,9 +136,7 @@ class RunConfig:
         object.__setattr__(self, "delay", spec.text)
         if not isinstance(self.parallel_env, bool):
             raise TypeError(f"parallel_env must be True or False, got {self.parallel_env!r}")
-        scale = self.residual_scale
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale <= 2:
-            raise ValueError(f"residual_scale must be a number in (0, 2], got {scale!r}")
+        check_residual_scale(self.residual_scale)
         if not isinstance(self.residual_packets, bool):
             raise TypeError(
                 f"residual_packets must be True or False, got {self.residual_packets!r}"
@@ -185,17 +184,16 @@ def _check_residual(config: RunConfig) -> None:
     Checked when the run starts, not in :class:`RunConfig`, whose overrides pass through
     configurations that set the delay and the system one at a time.
     """
-    needed = {"env.command": "gains+setpoint", "env.observation": "scene"}
     if parse_delay(config.delay).layout != "teleop":
         raise ValueError(
             f"delay must be a teleop one for method 'forecast-residual' (its forecast PD sends "
             f"setpoints), got {config.delay!r}"
         )
-    for key, value in needed.items():
-        if getattr(config.env, key.removeprefix("env.")) != value:
+    for name, needed in (("command", "gains+setpoint"), ("observation", "scene")):
+        if (actual := getattr(config.env, name)) != needed:
             raise ValueError(
-                f"{key} must be {value!r} for method 'forecast-residual' (its forecast PD's), "
-                f"got {getattr(config.env, key.removeprefix('env.'))!r}"
+                f"env.{name} must be {needed!r} for method 'forecast-residual' (its forecast "
+                f"PD's), got {actual!r}"
             )
     if config.parallel_env:
         raise ValueError(
