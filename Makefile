@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 export MUJOCO_GL ?= egl
 
-.PHONY: install demo test test-slow lint results clean
+.PHONY: install demo test test-slow lint results restore clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,19 +24,21 @@ demo: install
 
 # A grid runs in the background, across sessions if need be:
 #   .venv/bin/pmdc reproduce --grid paper --out runs/paper --workers 2 --no-report
-# `make results` copies its small files (no checkpoints or TensorBoard files) into results/paper
-# and reports them there, then copies the report's tables into the README's results section.
+# `make results` copies its record and finished runs' small files (no checkpoints, TensorBoard
+# files or saved networks) into results/paper and reports them there, then copies the report's tables into the README's results section.
 # `make results SWEEP=teleop` (or teleop-expert, teleop-paper-io) publishes runs/teleop the same
 # way into results/teleop, whose REPORT.md the README links to (its tables are not copied: the
 # README's blocks are the paper grid's).
 SWEEP ?= paper
 results: install
 	test -f runs/$(SWEEP)/sweep.json || { echo "make results: no sweep in runs/$(SWEEP)" >&2; exit 1; }
-	rm -rf results/$(SWEEP).tmp && mkdir -p results/$(SWEEP).tmp
-	tar -C runs/$(SWEEP) --exclude=checkpoints --exclude=tensorboard --exclude=ensemble.pt --exclude=forecaster.pt --exclude=.lock \
-		--exclude='*.tmp' --exclude=REPORT.md --exclude='*.png' -cf - . | tar -C results/$(SWEEP).tmp -xf -
-	rm -rf results/$(SWEEP) && mv results/$(SWEEP).tmp results/$(SWEEP)
+	$(BIN)/pmdc publish runs/$(SWEEP) results/$(SWEEP)
 	$(BIN)/pmdc report results/$(SWEEP) $(if $(filter paper,$(SWEEP)),--update README.md)
+
+# A new machine has no runs/: `make restore SWEEP=teleop` copies results/teleop's finished runs
+# back into runs/teleop, and the same `pmdc reproduce` command trains only the rest.
+restore: install
+	$(BIN)/pmdc restore results/$(SWEEP) runs/$(SWEEP)
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks

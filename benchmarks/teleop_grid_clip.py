@@ -102,7 +102,7 @@ def main() -> None:
         label = label[:-1] + f", horizon {summary['horizon']})"
     try:
         env, policy = classical_policy(config, args.sweep / name, summary, extra)
-    except ValueError as error:  # a published copy keeps no ensemble or forecaster to replay
+    except ValueError as error:  # a copy published before the rows kept their networks
         parser.error(f"{error}; make the clip from the sweep's own directory")
     reference, reference_error = render(env, policy, episode, label)
 

@@ -1,4 +1,4 @@
-"""The ``pmdc`` command line: train, reproduce, report, progress, eval, tune-pd and delays."""
+"""The ``pmdc`` command line: training, sweeps and their reports, evaluation, PD tuning."""
 
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ from pmdc.experiments.blocks import blocks, copy_blocks
 from pmdc.experiments.grids import GRIDS, Grid, load_grid
 from pmdc.experiments.lockstep import SeedFailures
 from pmdc.experiments.progress import describe as describe_progress
+from pmdc.experiments.publish import publish, restore
 from pmdc.experiments.report import BLOCKS as REPORT_BLOCKS
 from pmdc.experiments.report import write_report
 from pmdc.experiments.rundir import CHECKPOINT, atomic_write_text
@@ -320,6 +321,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="parallel runs, for the time left (default: one per CPU, as reproduce's)",
     )
 
+    publish = commands.add_parser(
+        "publish",
+        help="copy a sweep's record and finished runs, without checkpoints, into a directory "
+        "to commit (replacing it): `make results` does",
+    )
+    publish.add_argument("directory", help="a sweep directory from `pmdc reproduce`")
+    publish.add_argument("destination", help="where the copy goes (results/<sweep>)")
+
+    restore = commands.add_parser(
+        "restore",
+        help="copy a published sweep's finished runs back into a sweep directory that lacks "
+        "them, so that `pmdc reproduce` trains only the rest (`make restore`)",
+    )
+    restore.add_argument("published", help="a directory `pmdc publish` wrote (results/<sweep>)")
+    restore.add_argument("directory", help="the sweep directory to continue (runs/<sweep>)")
+
     tune = commands.add_parser("tune-pd", help="grid-search the fixed PD gains")
     _add_env_arguments(tune)
     tune.add_argument(
@@ -499,6 +516,18 @@ def _progress(args: argparse.Namespace) -> int:
     return 0
 
 
+def _publish(args: argparse.Namespace) -> int:
+    count = publish(args.directory, args.destination)
+    print(f"published {count} finished runs of {args.directory} to {args.destination}")
+    return 0
+
+
+def _restore(args: argparse.Namespace) -> int:
+    count = restore(args.published, args.directory)
+    print(f"restored {count} finished runs from {args.published} into {args.directory}")
+    return 0
+
+
 def _read(path: Path) -> str:
     with path.open(encoding="utf-8", newline="") as file:  # newline="": keep CRLF as it is
         return file.read()
@@ -639,6 +668,8 @@ COMMANDS = {
     "reproduce": _reproduce,
     "report": _report,
     "progress": _progress,
+    "publish": _publish,
+    "restore": _restore,
 }
 
 

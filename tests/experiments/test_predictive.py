@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,7 @@ import pytest
 from pmdc.experiments.evaluation import evaluate
 from pmdc.experiments.grids import GRIDS, refused_changes
 from pmdc.experiments.predictive import PredictivePDRunConfig, replay, run_predictive_pd
+from pmdc.experiments.publish import publish
 from pmdc.experiments.runs import load_run
 from pmdc.experiments.settings import SystemConfig
 from pmdc.experiments.sweep import prepare
@@ -130,3 +132,21 @@ def test_a_sweep_may_gain_rows_but_not_change_or_lose_one(tmp_path: Path) -> Non
     assert len(prepare(grown, tmp_path)) == len(teleop.jobs()) + 20
     with pytest.raises(ValueError, match=r"differs in pd_controllers\); a sweep may grow"):
         prepare(teleop, tmp_path)
+
+
+def test_a_published_row_replays_from_its_ensembles_predicting_part(
+    finished_row: Path, tmp_path: Path
+) -> None:
+    sweep, published = tmp_path / "runs", tmp_path / "results"
+    prepare(GRIDS["quick"], sweep)
+    shutil.copytree(finished_row, sweep / "pd-predictive" / "teleop-90-130" / "seed-0")
+    assert publish(sweep, published) == 1
+    row = published / "pd-predictive" / "teleop-90-130" / "seed-0"
+    assert (row / "ensemble.pt").stat().st_size < (finished_row / "ensemble.pt").stat().st_size / 3
+    env, policy = replay(_config(), row)
+    try:
+        again = evaluate(env, policy, 2, seed=0)
+    finally:
+        env.close()
+    summary = json.loads((row / "summary.json").read_text())
+    assert again.summary()["eval_tracking_error"] == summary["eval_tracking_error"]

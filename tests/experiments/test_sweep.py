@@ -4,11 +4,13 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pmdc.cli import main
 from pmdc.experiments.blocks import blocks
-from pmdc.experiments.evaluation import Evaluation
+from pmdc.experiments.evaluation import Evaluation, evaluate
+from pmdc.experiments.publish import publish, restore
 from pmdc.experiments.report import (
     BLOCKS,
     Run,
@@ -20,6 +22,7 @@ from pmdc.experiments.report import (
 from pmdc.experiments.report.document import _steps_per_run
 from pmdc.experiments.report.tables import _failed_episodes
 from pmdc.experiments.rundir import EVALUATION
+from pmdc.experiments.runs import load_run
 from pmdc.experiments.sweep import prepare, run_sweep
 from tests.experiments.sweeps import run_files, tiny, without_wall_time
 
@@ -265,3 +268,86 @@ def test_a_teleoperation_grid_reports_its_three_metrics(tmp_path: Path) -> None:
     assert (tmp_path / "teleop_training.png").is_file()
     goal = report[report.index("<!-- pmdc:teleop-goal -->") :].splitlines()[3]
     assert goal.startswith("| teleop-90-130 | SAC |") and goal.endswith("| none |")
+
+
+def test_a_published_sweep_restored_on_a_new_machine_trains_nothing_again(
+    finished_sweep: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    published, restored = tmp_path / "results", tmp_path / "runs"
+    runs = len(tiny().jobs())
+    assert main(["publish", str(finished_sweep), str(published)]) == 0
+    assert f"published {runs} finished runs" in capsys.readouterr().out
+    assert not [path for path in published.rglob("*") if path.name in ("checkpoints", ".lock")]
+    assert run_files(published) == run_files(finished_sweep)
+    assert main(["restore", str(published), str(restored)]) == 0
+    assert f"restored {runs} finished runs" in capsys.readouterr().out
+    outcomes = run_sweep(tiny(), restored, workers=2)
+    assert {outcome.status for outcome in outcomes} == {"skipped"}
+    assert restore(published, restored) == 0  # what it has already is left alone
+
+
+def test_publishing_leaves_out_unfinished_runs_and_restoring_keeps_the_sweeps_own(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    running = tmp_path / "running"
+    shutil.copytree(finished_sweep, running, ignore=shutil.ignore_patterns(".lock"))
+    (running / "sac/paper-90-130/seed-1/summary.json").unlink()
+    published = tmp_path / "results"
+    assert publish(running, published) == len(tiny().jobs()) - 1
+    assert not (published / "sac/paper-90-130/seed-1").exists()
+    (published / "pmdc/paper-90-130/seed-0/config.json").write_text("{}")
+    assert restore(published, running) == 0  # the unfinished run is the sweep's to resume
+    assert json.loads((running / "pmdc/paper-90-130/seed-0/config.json").read_text()) != {}
+
+
+def test_publish_and_restore_refuse_what_is_not_theirs_before_copying(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    with pytest.raises(ValueError, match=r"^sweep '.*' is not a sweep directory \(it has no"):
+        publish(tmp_path, tmp_path / "results")
+    with pytest.raises(ValueError, match=r"^sweep '.*' and destination '.*' overlap"):
+        publish(finished_sweep, finished_sweep / "results")
+    other = tmp_path / "other"
+    prepare(tiny(steps=1_650), other)
+    with pytest.raises(ValueError, match=r"holds a sweep of another grid \(differs in steps"):
+        restore(finished_sweep, other)
+    assert sorted(path.name for path in other.iterdir()) == ["sweep.json"]
+
+
+def test_a_restored_run_given_more_steps_trains_again_to_the_same_run(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    cell = "sac/paper-90-130"
+    extended = tiny(overrides={cell: ("run.steps=1650",)})
+    in_place, restored = tmp_path / "in-place", tmp_path / "restored"
+    shutil.copytree(finished_sweep, in_place, ignore=shutil.ignore_patterns(".lock"))
+    publish(finished_sweep, tmp_path / "results")
+    restore(tmp_path / "results", restored)
+    for out in (in_place, restored):
+        outcomes = {outcome.name: outcome.status for outcome in run_sweep(extended, out)}
+        assert {name for name, status in outcomes.items() if status == "done"} == {
+            f"{cell}/seed-0",
+            f"{cell}/seed-1",
+        }
+    assert run_files(restored) == run_files(in_place)  # metrics, rewards: the same runs
+
+
+def test_a_published_run_acts_from_its_policy_as_from_its_checkpoint(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    published = tmp_path / "results"
+    publish(finished_sweep, published)
+    run = "pmdc/paper-170-210/seed-1"
+    policy, checkpoint = (
+        published / run / "policy.pt",
+        finished_sweep / run / "checkpoints/latest.pt",
+    )
+    assert policy.stat().st_size < checkpoint.stat().st_size / 3
+    original, slim = load_run(finished_sweep / run), load_run(published / run)
+    assert slim.steps == original.steps and slim.agent.buffer.size == 0
+    rewards = []
+    for trained in (original, slim):
+        env = trained.make_env()
+        rewards.append(evaluate(env, trained.policy, 2, seed=5).rewards)
+        env.close()
+    np.testing.assert_array_equal(rewards[0], rewards[1])

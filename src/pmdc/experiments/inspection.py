@@ -89,8 +89,9 @@ class CriticState:
 
     Attributes:
         entropy_coefficient: SAC's tuned ``alpha``.
-        mean_q: the twin critics' mean value over every transition in the replay.
-        implied_return: ``mean reward / (1 - gamma)`` over the same transitions.
+        mean_q: the twin critics' mean value over every transition in the replay (NaN for a
+            run loaded from its published policy, which keeps no replay).
+        implied_return: ``mean reward / (1 - gamma)`` over the same transitions (NaN too).
         saturated: the share of the policy's action components within
             :data:`SATURATION_MARGIN` of a bound, over its evaluation.
     """
@@ -201,12 +202,14 @@ def offset_lead(
 def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
     """The run's critic on its replay's transitions, and the saturation of ``actions``."""
     agent, buffer = run.agent, run.agent.buffer
+    saturated = float(np.mean(np.abs(actions) > 1.0 - SATURATION_MARGIN))
+    alpha = agent.log_entropy_coefficient.exp().item()
+    if buffer.size == 0:  # a published policy: no replay to value
+        return CriticState(alpha, float("nan"), float("nan"), saturated)
     stored = slice(0, buffer.size)
     with torch.no_grad():
         q = agent.q_values(buffer.critic_observations[stored], buffer.actions[stored])
     implied = buffer.rewards[stored].mean().item() / (1.0 - agent.config.gamma)
-    saturated = float(np.mean(np.abs(actions) > 1.0 - SATURATION_MARGIN))
-    alpha = agent.log_entropy_coefficient.exp().item()
     return CriticState(alpha, q.mean().item(), implied, saturated)
 
 

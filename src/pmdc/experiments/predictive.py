@@ -218,7 +218,8 @@ def replay(
         )
     summary = read_json(Path(run) / SUMMARY)
     env = _make_env(config, **env_kwargs)
-    _ensemble(env).load_state_dict(torch.load(Path(run) / ENSEMBLE, weights_only=False))
+    # A published row keeps the ensemble's predicting state only (pmdc.experiments.publish).
+    _ensemble(env).load_predicting_state(torch.load(Path(run) / ENSEMBLE, weights_only=False))
     env.learn = False
     return env, PredictivePD(env, summary["kp"], summary["kd"], summary["lead_steps"])
 

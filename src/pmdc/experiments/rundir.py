@@ -21,6 +21,8 @@ METRICS = "metrics.csv"
 EVALUATION = "evaluation.npz"
 SUMMARY = "summary.json"
 CHECKPOINT = Path("checkpoints") / "latest.pt"
+#: What a published run keeps of its last checkpoint: what acting needs (pmdc.experiments.runs).
+POLICY = "policy.pt"
 #: Held (``flock``) by the process that trains the run; it names that process.
 LOCK = ".lock"
 

@@ -20,10 +20,10 @@ import numpy as np
 from pmdc.delays import DelaySpec, parse_delay
 from pmdc.experiments.grids import is_pd_row
 from pmdc.experiments.residual import BASE, load_residual_base
-from pmdc.experiments.rundir import CHECKPOINT, CONFIG, SUMMARY, read_json
+from pmdc.experiments.rundir import CHECKPOINT, CONFIG, POLICY, SUMMARY, read_json
 from pmdc.experiments.settings import PMDCConfig, SystemConfig
 from pmdc.experiments.train import RunConfig, _load_checkpoint
-from pmdc.learning.dynamics import DynamicsConfig
+from pmdc.learning.dynamics import PREDICTING, DynamicsConfig
 from pmdc.learning.sac import SAC, SACConfig
 from pmdc.make import make_env
 
@@ -55,6 +55,24 @@ def config_from_dict(saved: dict[str, Any]) -> RunConfig:
         sac=SACConfig(**tuples(saved["sac"])) if "sac" in saved else None,  # type: ignore[arg-type]
         pmdc=PMDCConfig(**pmdc_saved, dynamics=dynamics),
     )
+
+
+#: The parts of a checkpoint's agent that act: no optimiser, replay or generator.
+AGENT_POLICY = ("actor", "critics", "log_entropy_coefficient", "updates")
+
+
+def policy_of(checkpoint: dict[str, Any]) -> dict[str, Any]:
+    """A checkpoint cut to what acting needs: ``policy.pt``, a published run's.
+
+    It loads as a checkpoint does (:func:`load_run`), with no replay and fresh optimisers: a run
+    cannot be continued from it, only evaluated, filmed and looked inside.
+    """
+    dynamics = checkpoint["dynamics"]
+    return {
+        **checkpoint,
+        "agent": {key: checkpoint["agent"][key] for key in AGENT_POLICY},
+        "dynamics": None if dynamics is None else {key: dynamics[key] for key in PREDICTING},
+    }
 
 
 @dataclass
@@ -115,13 +133,16 @@ class TrainedRun:
                 f"{config.method}'s view under {spec.text!r} has {size}: a view that carries the "
                 "delay's actions or ages changes size with the delay specification"
             )
-        if self.dynamics is not None:
-            env.model.load_state_dict(self.dynamics)  # type: ignore[attr-defined]
+        if self.dynamics is not None:  # frozen: what predicts is all it needs
+            env.model.load_predicting_state(self.dynamics)  # type: ignore[attr-defined]
         return env
 
 
 def load_run(path: str | os.PathLike[str]) -> TrainedRun:
-    """Load the run in ``path``: configuration, policy (its latest checkpoint) and ensemble.
+    """Load the run in ``path``: configuration, policy and ensemble.
+
+    They come from its latest checkpoint or, for a run published without one
+    (:mod:`pmdc.experiments.publish`), from its ``policy.pt`` (:func:`policy_of`).
 
     Raises:
         ValueError: for a directory that is not a learned run, or a damaged checkpoint.
@@ -133,9 +154,15 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
         config = config_from_dict(read_json(directory / CONFIG))
     except (TypeError, ValueError) as error:
         raise ValueError(f"{str(directory / CONFIG)!r}: {error}") from None
-    if not (directory / CHECKPOINT).is_file():
-        raise ValueError(f"run {str(directory)!r} has no checkpoint ({CHECKPOINT}) to load")
-    checkpoint = _load_checkpoint(directory / CHECKPOINT)
+    # A published run (pmdc.experiments.publish) keeps its policy, not its checkpoint.
+    saved = next(
+        (directory / name for name in (CHECKPOINT, POLICY) if (directory / name).is_file()), None
+    )
+    if saved is None:
+        raise ValueError(
+            f"run {str(directory)!r} has no checkpoint ({CHECKPOINT}) or policy ({POLICY}) to load"
+        )
+    checkpoint = _load_checkpoint(saved)
     residual = None
     if config.method == "forecast-residual":
         residual = load_residual_base(config, directory)
@@ -155,7 +182,14 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
     finally:
         probe.close()
     agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed, critic_dim=critic_dim)
-    agent.load_state_dict(checkpoint["agent"])
+    # A policy's missing parts (replay, optimisers) are a new agent's; its targets, its critics.
+    agent.load_state_dict(
+        {
+            **agent.state_dict(),
+            "target_critics": checkpoint["agent"]["critics"],
+            **checkpoint["agent"],
+        }
+    )
     summary = read_json(directory / SUMMARY) if (directory / SUMMARY).is_file() else None
     return TrainedRun(
         directory,

@@ -22,6 +22,7 @@ import json
 import multiprocessing
 import multiprocessing.connection
 import os
+import shutil
 import signal
 import threading
 import time
@@ -40,7 +41,9 @@ from pmdc.experiments.grids import (
 from pmdc.experiments.grids import MAX_SEEDS, Grid, Job, refused_changes
 from pmdc.experiments.predictive import PredictivePDRunConfig, run_predictive_pd
 from pmdc.experiments.rundir import (
+    CHECKPOINT,
     LOCK,
+    SUMMARY,
     atomic_write_json,
     checked_directory,
     is_finished,
@@ -65,6 +68,20 @@ class Outcome:
     error: str = ""
 
 
+def _ready_to_run(job: Job, run: Path) -> None:
+    """Clear an unfinished job's run of what would stop it.
+
+    That is an earlier failure being retried, and a finished run with no checkpoint to go on
+    from to the job's steps. Such a run was restored from a published sweep
+    (:mod:`pmdc.experiments.publish`): it trains again from step 0, which the same seed and
+    code make the same run, to its steps and on.
+    """
+    (run / ERROR_FILE).unlink(missing_ok=True)
+    if isinstance(job.config, RunConfig) and (run / SUMMARY).is_file():
+        if not (run / CHECKPOINT).is_file():
+            shutil.rmtree(run)
+
+
 def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
     """Run (or resume) one job into ``root / job.name``; an error is recorded, not raised."""
     from pmdc.experiments.train import train
@@ -72,7 +89,7 @@ def run_job(job: Job, root: str | os.PathLike[str]) -> Outcome:
     run = Path(root) / job.name
     if is_finished(run, job.steps):
         return Outcome(job.name, "skipped")
-    (run / ERROR_FILE).unlink(missing_ok=True)  # an earlier failure is being retried
+    _ready_to_run(job, run)
     start = time.perf_counter()
     try:
         if isinstance(job.config, RunConfig):
@@ -108,8 +125,8 @@ def run_pack(jobs: Sequence[Job], root: str | os.PathLike[str]) -> list[Outcome]
         if is_finished(run, job.steps)
     }
     pending = [(job, run) for job, run in zip(jobs, runs, strict=True) if job.name not in outcomes]
-    for _, run in pending:
-        (run / ERROR_FILE).unlink(missing_ok=True)  # an earlier failure is being retried
+    for job, run in pending:
+        _ready_to_run(job, run)
     start = time.perf_counter()
     errors: dict[str, str] = {}
     try:
@@ -182,7 +199,7 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
     """
     out = Path(out)
     jobs = grid.jobs(seeds)
-    saved = _check_directory(grid, out)
+    saved = check_directory(grid, out)
     if saved is not None:
         seeds = max(saved["seeds"], seeds or grid.seeds)
     out.mkdir(parents=True, exist_ok=True)
@@ -190,7 +207,7 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
     return jobs
 
 
-def _check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
+def check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
     """Refuse ``out`` unless it is new, empty or a sweep of ``grid``; its record, if any."""
     record = out / SWEEP_FILE
     if record.exists():
@@ -287,7 +304,7 @@ def run_sweep(
         except ImportError:
             raise ValueError("backend 'ray' needs Ray: pip install 'pmdc[ray]'") from None
     out = checked_directory("out", out)
-    _check_directory(grid, out)  # before anything is written; again under the lock
+    check_directory(grid, out)  # before anything is written; again under the lock
     out.mkdir(parents=True, exist_ok=True)
     with _sweep_lock(out):
         # The sweep's own (a report's are its own business, its runs clean theirs).
@@ -404,9 +421,11 @@ def _run_local(
     """
     context = multiprocessing.get_context("forkserver")
     # Workers run the code the forkserver loaded when the sweep began: the modules a job needs
-    # are loaded here, so that editing the files meanwhile does not mix versions.
+    # are loaded here, so that editing the files meanwhile does not mix versions. pmdc.cli too:
+    # a worker runs the `pmdc` script again as its __mp_main__, and the script imports it.
     context.set_forkserver_preload(
         [
+            "pmdc.cli",
             "pmdc.experiments.sweep",
             "pmdc.experiments.train",
             "pmdc.correction.wrappers",

@@ -89,6 +89,11 @@ def huber_loss(
     return functional.huber_loss(prediction, target, delta=delta, reduction=reduction)
 
 
+#: The parts of an ensemble's :meth:`~EnsembleDynamics.state_dict` that predict: no optimiser,
+#: buffer or generator. A published run keeps these (:mod:`pmdc.experiments.publish`).
+PREDICTING = ("network", "moments", "gradient_steps")
+
+
 class _RunningMoments:
     """Exact mean and standard deviation of the rows currently in a ring buffer."""
 
@@ -210,7 +215,8 @@ class EnsembleDynamics:
         """Input mean and std, target mean and std (cached until the buffer changes)."""
         if self._normalisers_cache is not None:
             return self._normalisers_cache
-        if self.config.normalize and self._size > 0:
+        # The moments count the buffer's rows; a published policy keeps them without the rows.
+        if self.config.normalize and self._input_moments.count > 0:
             in_mean, in_std = self._input_moments.mean_std()
             out_mean, out_std = self._target_moments.mean_std()
         else:
@@ -257,6 +263,14 @@ class EnsembleDynamics:
             "generator": self._generator.get_state(),
             "gradient_steps": self.gradient_steps,
         }
+
+    def load_predicting_state(self, state: dict[str, Any]) -> None:
+        """Load the parts of ``state`` that predict (:data:`PREDICTING`); the rest stays.
+
+        ``state`` is a whole :meth:`state_dict` or a published run's cut of it, which predicts
+        as the whole does but cannot be trained on from.
+        """
+        self.load_state_dict({**self.state_dict(), **{key: state[key] for key in PREDICTING}})
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved (the parameters are updated in place).
