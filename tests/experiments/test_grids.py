@@ -47,7 +47,12 @@ def test_the_teleop_ablations_change_one_thing_at_teleop_170_210() -> None:
         ablation = GRIDS[name]
         assert ablation.delays == ("teleop-170-210",)
         assert ablation.env == {**teleop.env, **settings}
+        # The teleop grid's cell overrides name teleop-90-130 cells, which the ablations lack.
+        overrides = {
+            key: value for key, value in teleop.as_dict()["overrides"].items() if "/" not in key
+        }
         expected = {**teleop.as_dict(), "name": name, "delays": ["teleop-170-210"]}
+        expected["overrides"] = overrides
         assert {**ablation.as_dict(), "env": None} == {**expected, "env": None}
         assert load_grid(name) is ablation
 
