@@ -10,7 +10,8 @@ filmed and looked inside; a predictive PD row keeps its ensemble's predicting pa
 PD row its forecaster. :func:`restore` copies them back into a sweep directory that lacks
 them (``make restore``), where ``pmdc reproduce`` counts them as finished and trains only the
 rest. A restored run given more steps has no checkpoint to go on from: it trains again from
-step 0, to the same steps as before (the same seed and code give the same run) and on.
+step 0, to the same steps as before and on (the same run on the same kind of CPU; on another,
+whose arithmetic rounds differently, another sample of the same seed's experiment).
 """
 
 from __future__ import annotations

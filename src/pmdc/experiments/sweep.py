@@ -73,8 +73,8 @@ def _ready_to_run(job: Job, run: Path) -> None:
 
     That is an earlier failure being retried, and a finished run with no checkpoint to go on
     from to the job's steps. Such a run was restored from a published sweep
-    (:mod:`pmdc.experiments.publish`): it trains again from step 0, which the same seed and
-    code make the same run, to its steps and on.
+    (:mod:`pmdc.experiments.publish`): it trains again from step 0, to its steps and on (the
+    same run on the same kind of CPU).
     """
     (run / ERROR_FILE).unlink(missing_ok=True)
     if isinstance(job.config, RunConfig) and (run / SUMMARY).is_file():
