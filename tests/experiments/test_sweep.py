@@ -21,7 +21,7 @@ from pmdc.experiments.report import (
 )
 from pmdc.experiments.report.document import _steps_per_run
 from pmdc.experiments.report.tables import _failed_episodes
-from pmdc.experiments.rundir import EVALUATION
+from pmdc.experiments.rundir import EVALUATION, cpu_model
 from pmdc.experiments.runs import load_run
 from pmdc.experiments.sweep import prepare, run_sweep
 from tests.experiments.sweeps import run_files, tiny, without_wall_time
@@ -351,3 +351,10 @@ def test_a_published_run_acts_from_its_policy_as_from_its_checkpoint(
         rewards.append(evaluate(env, trained.policy, 2, seed=5).rewards)
         env.close()
     np.testing.assert_array_equal(rewards[0], rewards[1])
+
+
+def test_every_run_records_its_cpu_and_the_report_names_them(finished_sweep: Path) -> None:
+    summaries = [json.loads(path.read_text()) for path in finished_sweep.rglob("summary.json")]
+    assert {summary["cpu"] for summary in summaries} == {cpu_model()}
+    report = write_report(finished_sweep).read_text()
+    assert f"Finished runs made on: {cpu_model()} ({len(summaries)})." in report

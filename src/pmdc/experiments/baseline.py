@@ -34,6 +34,7 @@ from pmdc.experiments.rundir import (
     SUMMARY,
     atomic_write_json,
     checked_directory,
+    cpu_model,
     exclusive,
     read_json,
     remove_temporaries,
@@ -308,6 +309,7 @@ def _tune_and_evaluate(config: FixedGainRunConfig, out: Path) -> dict[str, Any]:
     summary = {
         "steps": 0,
         "wall_time": time.perf_counter() - start,
+        "cpu": cpu_model(),
         "kp": best.kp,
         "kd": best.kd,
         "tuning_error": best.mean_error,

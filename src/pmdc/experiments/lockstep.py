@@ -38,6 +38,7 @@ from pmdc.experiments.rundir import (
     atomic_path,
     atomic_write_json,
     atomic_write_text,
+    cpu_model,
 )
 from pmdc.learning.dynamics import EnsembleDivergence, EnsembleDynamics, train_ensembles
 from pmdc.learning.sac import SAC, act_batch, update_batch
@@ -237,6 +238,7 @@ class SeedRun:
             # The process's, shared with the seeds trained with this one: their number, and its
             # peak resident memory (MiB).
             "seeds_together": self.seeds_together,
+            "cpu": cpu_model(),
             "peak_memory_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         }
         summary.update(evaluation.summary())

@@ -42,6 +42,7 @@ from pmdc.experiments.rundir import (
     SUMMARY,
     atomic_path,
     atomic_write_json,
+    cpu_model,
     read_json,
 )
 from pmdc.experiments.settings import PMDCConfig, SystemConfig
@@ -193,6 +194,7 @@ def finish_model_row(
     summary = {
         "steps": 0,
         "wall_time": time.perf_counter() - start,
+        "cpu": cpu_model(),
         **figures,
         **evaluation.summary(),
     }

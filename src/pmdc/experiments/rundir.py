@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import stat
 import sys
 from collections.abc import Iterator
@@ -25,6 +26,20 @@ CHECKPOINT = Path("checkpoints") / "latest.pt"
 POLICY = "policy.pt"
 #: Held (``flock``) by the process that trains the run; it names that process.
 LOCK = ".lock"
+
+
+def cpu_model() -> str:
+    """This machine's CPU, as ``/proc/cpuinfo`` names it (else what :mod:`platform` says).
+
+    Every run's ``summary.json`` records it (``cpu``): PyTorch's arithmetic, and so a run's
+    numbers past the first network update, differ from one kind of CPU to another.
+    """
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine()
 
 
 @contextmanager

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -32,9 +33,7 @@ from pmdc.experiments.report.tables import (
     table_seeds,
     table_teleoperation,
 )
-from pmdc.experiments.rundir import (
-    atomic_write_text,
-)
+from pmdc.experiments.rundir import atomic_write_text, cpu_model
 
 REPORT_FILE = "REPORT.md"
 
@@ -247,18 +246,20 @@ def _steps_per_run(grid: Grid) -> str:
     return f"{grid.steps} steps per learned run" + (f" ({cells})" if cells else "")
 
 
-def _machine() -> str:
-    model = platform.processor() or platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    return (
-        f"{model}, {os.cpu_count()} logical CPUs, {platform.system()}, "
+def _machine(finished: list[Run]) -> str:
+    """This machine, and the CPUs the finished runs recorded (``cpu``) where any did."""
+    here = (
+        f"{cpu_model()}, {os.cpu_count()} logical CPUs, {platform.system()}, "
         f"Python {platform.python_version()}"
     )
+    made = Counter(run.summary.get("cpu") for run in finished)
+    unrecorded = made.pop(None, 0)
+    if not made:
+        return f"Machine: {here}."
+    places = [f"{cpu} ({count})" for cpu, count in made.most_common()]
+    if unrecorded:
+        places.append(f"not recorded ({unrecorded}, runs older than the record)")
+    return f"Report written on: {here}. Finished runs made on: {'; '.join(places)}."
 
 
 def write_report(directory: str | os.PathLike[str]) -> Path:
@@ -279,7 +280,7 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
         "",
         f"System `{grid.env_id}`, {_steps_per_run(grid)}, SAC preset `{grid.preset}`, "
         f"{seeds} seeds, {grid.eval_episodes} evaluation episodes per run. "
-        f"Machine: {_machine()}.",
+        f"{_machine(finished)}",
         "",
         *mark(
             "summary",
