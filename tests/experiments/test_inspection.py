@@ -1,14 +1,17 @@
 """``pmdc.experiments.inspection``: a teleop run's ablations, offset lead and critic."""
 
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import pmdc
 from pmdc.experiments.evaluation import evaluate
 from pmdc.experiments.inspection import OFFSET, _ActionLog, look_inside, offset_lead
-from pmdc.experiments.rundir import SUMMARY, read_json
+from pmdc.experiments.rundir import CHECKPOINT, POLICY, SUMMARY, read_json
+from pmdc.experiments.runs import policy_of
 from pmdc.experiments.train import RunConfig, train
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
@@ -130,3 +133,17 @@ def test_an_offset_replaying_the_operators_motion_shows_its_lead_in_the_real_lay
     assert (found.slope, found.explained) == (pytest.approx(1.0), pytest.approx(1.0))
     landed = np.asarray(log.landed)[0]
     assert not landed[:8].any() and landed[24:].all()  # the forward link takes 8 to 12 steps
+
+
+def test_a_published_run_is_looked_inside_alike_but_for_its_critic(
+    setpoint_run: Path, tmp_path: Path
+) -> None:
+    published = tmp_path / "published"
+    shutil.copytree(setpoint_run, published, ignore=shutil.ignore_patterns("checkpoints"))
+    checkpoint = torch.load(setpoint_run / CHECKPOINT, weights_only=False)
+    torch.save(policy_of(checkpoint), published / POLICY)
+    whole, cut = look_inside(pmdc.load_run(setpoint_run)), look_inside(pmdc.load_run(published))
+    assert cut.ablations == whole.ablations and cut.gains == whole.gains
+    assert cut.offset == whole.offset
+    assert np.isnan(cut.critic.mean_q) and np.isnan(cut.critic.implied_return)
+    assert cut.critic.entropy_coefficient == whole.critic.entropy_coefficient

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from pmdc.cli import main
 from pmdc.experiments.blocks import blocks
@@ -345,6 +346,8 @@ def test_a_published_run_acts_from_its_policy_as_from_its_checkpoint(
     assert policy.stat().st_size < checkpoint.stat().st_size / 3
     original, slim = load_run(finished_sweep / run), load_run(published / run)
     assert slim.steps == original.steps and slim.agent.buffer.size == 0
+    critics = slim.agent.state_dict()["critics"].values()
+    assert all(torch.isnan(weights).all() for weights in critics)  # not kept: NaN, not random
     rewards = []
     for trained in (original, slim):
         env = trained.make_env()

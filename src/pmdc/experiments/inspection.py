@@ -90,7 +90,7 @@ class CriticState:
     Attributes:
         entropy_coefficient: SAC's tuned ``alpha``.
         mean_q: the twin critics' mean value over every transition in the replay (NaN for a
-            run loaded from its published policy, which keeps no replay).
+            run loaded from its published policy, which keeps no critic or replay).
         implied_return: ``mean reward / (1 - gamma)`` over the same transitions (NaN too).
         saturated: the share of the policy's action components within
             :data:`SATURATION_MARGIN` of a bound, over its evaluation.

@@ -16,6 +16,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from pmdc.delays import DelaySpec, parse_delay
 from pmdc.experiments.grids import is_pd_row
@@ -57,15 +58,18 @@ def config_from_dict(saved: dict[str, Any]) -> RunConfig:
     )
 
 
-#: The parts of a checkpoint's agent that act: no optimiser, replay or generator.
-AGENT_POLICY = ("actor", "critics", "log_entropy_coefficient", "updates")
+#: The parts of a checkpoint's agent that act: no critic, optimiser, replay or generator.
+AGENT_POLICY = ("actor", "log_entropy_coefficient", "updates")
 
 
 def policy_of(checkpoint: dict[str, Any]) -> dict[str, Any]:
     """A checkpoint cut to what acting needs: ``policy.pt``, a published run's.
 
-    It loads as a checkpoint does (:func:`load_run`), with no replay and fresh optimisers: a run
-    cannot be continued from it, only evaluated, filmed and looked inside.
+    The actor, the entropy coefficient and PMDC's ensemble (:data:`PREDICTING`): 0.3 of a
+    FetchPush SAC run's 6.7 MB at 160,000 steps. It loads as a checkpoint does
+    (:func:`load_run`), its critics NaN, so that a value read from them is NaN rather than an
+    untrained network's: a run cannot be continued from it or its critic read, only evaluated,
+    filmed and looked inside.
     """
     dynamics = checkpoint["dynamics"]
     return {
@@ -182,14 +186,12 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
     finally:
         probe.close()
     agent = SAC(obs_dim, action_dim, config.sac, seed=config.seed, critic_dim=critic_dim)
-    # A policy's missing parts (replay, optimisers) are a new agent's; its targets, its critics.
-    agent.load_state_dict(
-        {
-            **agent.state_dict(),
-            "target_critics": checkpoint["agent"]["critics"],
-            **checkpoint["agent"],
-        }
-    )
+    # A policy's missing parts (replay, optimisers) are a new agent's, its critics NaN.
+    state = agent.state_dict()
+    if "critics" not in checkpoint["agent"]:
+        unknown = {name: torch.full_like(t, float("nan")) for name, t in state["critics"].items()}
+        state["critics"] = state["target_critics"] = unknown
+    agent.load_state_dict({**state, **checkpoint["agent"]})
     summary = read_json(directory / SUMMARY) if (directory / SUMMARY).is_file() else None
     return TrainedRun(
         directory,
