@@ -23,13 +23,14 @@ from pathlib import Path
 import torch
 
 from pmdc.experiments.forecasting import FORECASTER
+from pmdc.experiments.grids import Grid
 from pmdc.experiments.predictive import ENSEMBLE
 from pmdc.experiments.residual import BASE
 from pmdc.experiments.rundir import CHECKPOINT, LOCK, POLICY, SUMMARY, is_finished
 from pmdc.experiments.runs import policy_of
 from pmdc.experiments.sweep import SWEEP_FILE, check_directory, load_sweep
 from pmdc.experiments.train import _load_checkpoint
-from pmdc.learning.dynamics import PREDICTING
+from pmdc.learning.dynamics import predicting_part
 
 #: What a published run leaves out: what resumes a run.
 LEFT_OUT = ("checkpoints", "tensorboard", LOCK)
@@ -54,18 +55,18 @@ def _cut_networks(run: Path, copy: Path) -> None:
         torch.save(policy_of(_load_checkpoint(run / CHECKPOINT)), copy / POLICY)
     if (run / ENSEMBLE).is_file():  # a predictive PD row's
         state = torch.load(run / ENSEMBLE, weights_only=False)
-        torch.save({key: state[key] for key in PREDICTING}, copy / ENSEMBLE)
+        torch.save(predicting_part(state), copy / ENSEMBLE)
 
 
-def _checked_sweep(name: str, directory: Path) -> Path:
-    """``directory`` if it holds a sweep record, else a one-line ``ValueError`` naming ``name``."""
+def _checked_sweep(name: str, directory: Path) -> Grid:
+    """The grid in ``directory``'s sweep record, else a one-line ``ValueError`` naming ``name``."""
     if not (directory / SWEEP_FILE).is_file():
         raise ValueError(
             f"{name} {str(directory)!r} is not a sweep directory (it has no {SWEEP_FILE}): "
             "give one that `pmdc reproduce` wrote or `make results` published"
         )
-    load_sweep(directory)  # a readable record of a known grid, or its own one-line error
-    return directory
+    grid, _ = load_sweep(directory)  # a readable record of a known grid, or its own error
+    return grid
 
 
 def _check_apart(first: tuple[str, Path], second: tuple[str, Path]) -> None:
@@ -103,7 +104,8 @@ def publish(sweep: str | os.PathLike[str], destination: str | os.PathLike[str]) 
     Raises:
         ValueError: if ``sweep`` holds no sweep record.
     """
-    sweep, destination = _checked_sweep("sweep", Path(sweep)), Path(destination)
+    sweep, destination = Path(sweep), Path(destination)
+    _checked_sweep("sweep", sweep)
     _check_apart(("sweep", sweep), ("destination", destination))
     runs = finished_runs(sweep)
     staging = destination.with_name(destination.name + ".tmp")
@@ -132,9 +134,9 @@ def restore(published: str | os.PathLike[str], sweep: str | os.PathLike[str]) ->
         ValueError: if ``published`` is not a sweep, or ``sweep`` holds another grid's, before
             anything is copied.
     """
-    published, sweep = _checked_sweep("published", Path(published)), Path(sweep)
+    published, sweep = Path(published), Path(sweep)
+    grid = _checked_sweep("published", published)
     _check_apart(("published", published), ("sweep", sweep))
-    grid, _ = load_sweep(published)
     if check_directory(grid, sweep) is None:
         sweep.mkdir(parents=True, exist_ok=True)
         shutil.copy2(published / SWEEP_FILE, sweep / SWEEP_FILE)

@@ -24,7 +24,7 @@ from pmdc.experiments.residual import BASE, load_residual_base
 from pmdc.experiments.rundir import CHECKPOINT, CONFIG, POLICY, SUMMARY, read_json
 from pmdc.experiments.settings import PMDCConfig, SystemConfig
 from pmdc.experiments.train import RunConfig, _load_checkpoint
-from pmdc.learning.dynamics import PREDICTING, DynamicsConfig
+from pmdc.learning.dynamics import DynamicsConfig, predicting_part
 from pmdc.learning.sac import SAC, SACConfig
 from pmdc.make import make_env
 
@@ -65,7 +65,7 @@ AGENT_POLICY = ("actor", "log_entropy_coefficient", "updates")
 def policy_of(checkpoint: dict[str, Any]) -> dict[str, Any]:
     """A checkpoint cut to what acting needs: ``policy.pt``, a published run's.
 
-    The actor, the entropy coefficient and PMDC's ensemble (:data:`PREDICTING`): 0.3 of a
+    The actor, the entropy coefficient and PMDC's ensemble's predicting part: 0.3 of a
     FetchPush SAC run's 6.7 MB at 160,000 steps. It loads as a checkpoint does
     (:func:`load_run`), its critics NaN, so that a value read from them is NaN rather than an
     untrained network's: a run cannot be continued from it or its critic read, only evaluated,
@@ -75,7 +75,7 @@ def policy_of(checkpoint: dict[str, Any]) -> dict[str, Any]:
     return {
         **checkpoint,
         "agent": {key: checkpoint["agent"][key] for key in AGENT_POLICY},
-        "dynamics": None if dynamics is None else {key: dynamics[key] for key in PREDICTING},
+        "dynamics": None if dynamics is None else predicting_part(dynamics),
     }
 
 

@@ -94,6 +94,11 @@ def huber_loss(
 PREDICTING = ("network", "moments", "gradient_steps")
 
 
+def predicting_part(state: dict[str, Any]) -> dict[str, Any]:
+    """The :data:`PREDICTING` parts of an ensemble's state (a whole one or a cut one)."""
+    return {key: state[key] for key in PREDICTING}
+
+
 class _RunningMoments:
     """Exact mean and standard deviation of the rows currently in a ring buffer."""
 
@@ -270,7 +275,7 @@ class EnsembleDynamics:
         ``state`` is a whole :meth:`state_dict` or a published run's cut of it, which predicts
         as the whole does but cannot be trained on from.
         """
-        self.load_state_dict({**self.state_dict(), **{key: state[key] for key in PREDICTING}})
+        self.load_state_dict({**self.state_dict(), **predicting_part(state)})
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved (the parameters are updated in place).
