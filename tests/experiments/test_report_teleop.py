@@ -22,7 +22,6 @@ from pmdc.experiments.report.teleop import (
     table_predictive,
     table_setpoint,
     table_training,
-    training_curve,
 )
 
 GRID = dataclasses.replace(
@@ -132,13 +131,6 @@ def _trained(method: str, seed: int, errors: list[float], steps: int = 800) -> R
     ]
     summary = {"eval_tracking_error": 0.1, "steps": steps}
     return Run(method, DELAY, seed, Path("."), "finished", summary=summary, metrics=metrics)
-
-
-def test_the_training_curve_averages_the_episodes_ending_in_each_window() -> None:
-    run = _trained("sac", 0, [0.1, 0.3, 0.2, 0.2, 0.5])  # episodes end at 100, ..., 500
-    curve = training_curve(run, steps=800, windows=4)  # windows (0, 200], ..., (600, 800]
-    assert curve[:2] == pytest.approx([0.2, 0.2]) and curve[2] == pytest.approx(0.5)
-    assert np.isnan(curve[3])
 
 
 def test_the_training_table_shows_whether_a_curve_still_falls() -> None:

@@ -177,7 +177,10 @@ def test_a_sweep_gives_a_cell_more_steps(finished_sweep: Path, tmp_path: Path) -
         assert [without_wall_time(line) for line in after[: len(before)]] == [
             without_wall_time(line) for line in before
         ]
-    assert _steps_per_run(extended) == "1100 steps per learned run (1650 for sac at paper-90-130)"
+    assert (
+        _steps_per_run(extended, longer, 2)
+        == "1100 steps per learned run (1650 for sac at paper-90-130)"
+    )
     for refused in ("run.steps=1200", "sac.tau=0.01"):  # fewer steps, another learner
         with pytest.raises(ValueError, match=r"differs in overrides\); a sweep may grow"):
             prepare(tiny(overrides={cell: (refused,)}), longer)

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from pmdc.experiments.extension import extended
 from pmdc.experiments.grids import Job
 from pmdc.experiments.rundir import METRICS, SUMMARY, checked_directory, is_finished, read_json
 from pmdc.experiments.sweep import SWEEP_FILE, load_sweep
@@ -78,7 +79,7 @@ def sweep_progress(out: str | os.PathLike[str]) -> list[CellProgress]:
         )
     grid, seeds = load_sweep(out)
     cells: dict[tuple[str, str], list[Job]] = defaultdict(list)
-    for job in grid.jobs(seeds):
+    for job in extended(grid, grid.jobs(seeds), out):  # the steps the sweep will train them to
         row, delay, _ = job.name.split("/")
         cells[row, delay].append(job)
     progress = []

@@ -7,6 +7,7 @@ the last checkpoint on resume. ``summary.json`` is written last: it marks a fini
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import platform
@@ -149,3 +150,16 @@ def is_finished(run: str | os.PathLike[str], steps: int | None = None) -> bool:
         and isinstance(summary.get("steps"), int)
         and (summary["steps"] >= steps)
     )
+
+
+def read_metrics(path: str | os.PathLike[str]) -> list[dict[str, str]]:
+    """The whole rows of a run's ``metrics.csv`` (none if there is no such file).
+
+    A run killed mid-write may leave a torn last row: only whole rows are kept.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return []
+    with path.open(newline="") as file:
+        rows = list(csv.DictReader(file))
+    return [row for row in rows if None not in row.values() and row.get("env_steps")]

@@ -5,7 +5,8 @@ per job, named ``<method>/<delay>/seed-<s>``. Running a sweep again skips the fi
 (those whose ``summary.json`` has the job's steps) and resumes the others from their
 checkpoints, so a sweep killed at any moment loses at most each run's work since its last
 checkpoint. A run given more steps since (a cell's ``run.steps`` override, say) goes on from its
-final checkpoint.
+final checkpoint, as do the runs of a cell the extension rule gives more steps
+(:mod:`pmdc.experiments.extension`) as soon as the sweep has finished the cell's seeds.
 
 The learned runs of one grid cell (its seeds) train together in one process, in lockstep
 (:func:`pmdc.experiments.train.train_seeds`): their networks run as one batched network, which
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from pmdc.experiments.baseline import run_fixed_gains
+from pmdc.experiments.extension import cell_of, extended
 from pmdc.experiments.forecasting import ForecastPDRunConfig, run_forecast_pd
 from pmdc.experiments.grids import (
     GRIDS as GRIDS,
@@ -309,9 +311,26 @@ def run_sweep(
     with _sweep_lock(out):
         # The sweep's own (a report's are its own business, its runs clean theirs).
         (out / f"{SWEEP_FILE}.tmp").unlink(missing_ok=True)
-        jobs = prepare(grid, out, seeds)
+        jobs = {job.name: job for job in extended(grid, prepare(grid, out, seeds), out)}
+
+        def extend(outcome: Outcome) -> list[Job]:
+            """The jobs of the outcome's cell that the extension rule now gives more steps."""
+            cell = [job for job in jobs.values() if cell_of(job.name) == cell_of(outcome.name)]
+            longer = [
+                job for job, was in zip(extended(grid, cell, out), cell, strict=True) if job != was
+            ]
+            jobs.update((job.name, job) for job in longer)
+            return longer
+
         return _run_jobs(
-            jobs, str(out.resolve()), backend, workers, address, seeds_per_process, on_outcome
+            list(jobs.values()),
+            str(out.resolve()),
+            backend,
+            workers,
+            address,
+            seeds_per_process,
+            on_outcome,
+            extend,
         )
 
 
@@ -338,8 +357,13 @@ def _run_jobs(
     address: str | None,
     seeds_per_process: int | None,
     on_outcome: Callable[[Outcome], None] | None,
+    extend: Callable[[Outcome], list[Job]] = lambda outcome: [],
 ) -> list[Outcome]:
-    """Run the unfinished ``jobs`` on ``backend``, in packs; every job's outcome, in order."""
+    """Run the unfinished ``jobs`` on ``backend``, in packs; every job's outcome, in order.
+
+    ``extend`` gives, as each job ends, the jobs that must now run with more steps: they go to
+    the front of the queue.
+    """
     report = on_outcome or (lambda outcome: None)
     outcomes: dict[str, Outcome] = {}
     pending = []
@@ -355,10 +379,12 @@ def _run_jobs(
     else:
         slots = workers or 1  # a cluster's size is not known before it starts
         runner = _run_ray
-    packs = pack_jobs(pending, slots, seeds_per_process)
-    for outcome in runner(packs, root, workers, address):
+    queue = pack_jobs(pending, slots, seeds_per_process)
+    for outcome in runner(queue, root, workers, address):
         outcomes[outcome.name] = outcome
         report(outcome)
+        longer = extend(outcome) if outcome.status == "done" else []
+        queue[:0] = pack_jobs(longer, slots, seeds_per_process)  # the runner takes them next
     return [outcomes[job.name] for job in jobs]
 
 
@@ -412,12 +438,13 @@ def _terminate_on_sigterm() -> Iterator[None]:
 
 
 def _run_local(
-    packs: Sequence[list[Job]], root: str, workers: int | None, address: str | None
+    queue: list[list[Job]], root: str, workers: int | None, address: str | None
 ) -> Iterator[Outcome]:
-    """One process per pack, ``workers`` at a time; on an interrupt, every worker is stopped.
+    """One process per pack of ``queue``, ``workers`` at a time; on an interrupt, all stopped.
 
-    Each worker sends its outcomes through a pipe of its own; a worker that ends without them
-    (killed, out of memory) failed its jobs, recorded in their runs' ``error.txt``.
+    Packs put in ``queue`` meanwhile run too. Each worker sends its outcomes through a pipe of
+    its own; a worker that ends without them (killed, out of memory) failed its jobs, recorded
+    in their runs' ``error.txt``.
     """
     context = multiprocessing.get_context("forkserver")
     # Workers run the code the forkserver loaded when the sweep began: the modules a job needs
@@ -436,7 +463,6 @@ def _run_local(
     )
     limit = workers or len(os.sched_getaffinity(0))
     lifeline, lifeline_end = context.Pipe(duplex=False)  # the sweep keeps the only writing end
-    queue = list(packs)
     running: dict[Any, tuple[list[Job], Any, Any]] = {}  # sentinel -> (pack, process, pipe)
     with _terminate_on_sigterm():
         try:
@@ -486,9 +512,12 @@ def _outcomes_of(pack: list[Job], process: Any, reader: Any, root: str) -> list[
 
 
 def _run_ray(
-    packs: Sequence[list[Job]], root: str, workers: int | None, address: str | None
+    queue: list[list[Job]], root: str, workers: int | None, address: str | None
 ) -> Iterator[Outcome]:
-    """Each pack a Ray task of one CPU; results land under ``root`` on the shared file system."""
+    """Each pack of ``queue`` a Ray task of one CPU; results land under ``root`` (shared).
+
+    Packs put in ``queue`` meanwhile run too; the workers see ``root`` on a shared file system.
+    """
     import ray
 
     started_here = not ray.is_initialized()
@@ -498,8 +527,8 @@ def _run_ray(
         else:
             ray.init(address=address, log_to_driver=False)
     task = ray.remote(num_cpus=1, max_retries=0)(run_pack)
-    limit = workers or len(packs) or 1
-    queue, running = list(packs), dict[Any, list[Job]]()
+    limit = workers or len(queue) or 1
+    running = dict[Any, list[Job]]()
     try:
         while queue or running:
             while queue and len(running) < limit:

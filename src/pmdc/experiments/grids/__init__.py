@@ -82,6 +82,8 @@ class Grid:
         methods: the learned methods, each run under every delay.
         delays: the delays' names: presets, or names of ``delay_specs``.
         steps: agent steps per learned run.
+        extend_steps: the steps a learned cell's runs go on to when its training curve still
+            falls at ``steps`` (:mod:`pmdc.experiments.extension`); ``None``: no cell does.
         preset: SAC hyper-parameters (``paper`` or ``quick``).
         checkpoint_every: steps between a run's checkpoints.
         eval_episodes: held-out evaluation episodes per run.
@@ -108,6 +110,7 @@ class Grid:
     methods: tuple[str, ...] = ("sac", "asac", "asac-no-age", "pmdc", "pmdc-absp")
     delays: tuple[str, ...] = PAPER_DELAYS
     steps: int = 80_000
+    extend_steps: int | None = None
     preset: str = "paper"
     checkpoint_every: int = 10_000
     eval_episodes: int = 10
@@ -158,6 +161,14 @@ class Grid:
         for name in ("steps", "checkpoint_every", "eval_episodes", "pd_tuning_episodes"):
             check_integer(name, getattr(self, name), minimum=1)
         check_integer("seeds", self.seeds, minimum=1, maximum=MAX_SEEDS)
+        extend = self.extend_steps
+        if extend is not None and (
+            isinstance(extend, bool) or not isinstance(extend, int) or extend <= self.steps
+        ):
+            raise ValueError(
+                f"extend_steps must be an integer above steps ({self.steps}), or absent for no "
+                f"extension, got {extend!r}"
+            )
         cells = {*self.methods, *(f"{m}/{d}" for m in self.methods for d in self.columns)}
         for key, assignments in self.overrides.items():
             if key not in cells:
@@ -278,8 +289,9 @@ class Grid:
 
     @property
     def most_steps(self) -> int:
-        """The most steps a learned run of the grid takes (a cell's ``run.steps`` may add)."""
-        return max(job.steps for job in self.jobs(1) if job.steps is not None)
+        """The most steps a learned run may take (``run.steps`` overrides and ``extend_steps``)."""
+        steps = max(job.steps for job in self.jobs(1) if job.steps is not None)
+        return max(steps, self.extend_steps or 0)
 
     def label(self, name: str, default: str | None = None) -> str:
         """The report's heading for a delay or method name."""

@@ -22,6 +22,7 @@ from pmdc.experiments.rundir import (
     SUMMARY,
     is_finished,
     read_json,
+    read_metrics,
 )
 from pmdc.experiments.sweep import ERROR_FILE, load_sweep
 
@@ -60,15 +61,6 @@ class Run:
     def steps_done(self) -> int:
         """Agent steps recorded in ``metrics.csv`` so far."""
         return int(self.metrics[-1]["env_steps"]) if self.metrics else 0
-
-
-def _read_metrics(path: Path) -> list[dict[str, str]]:
-    if not path.is_file():
-        return []
-    with path.open(newline="") as file:
-        rows = list(csv.DictReader(file))
-    # A run killed mid-write may leave a torn last row: keep whole rows only.
-    return [row for row in rows if None not in row.values() and row.get("env_steps")]
 
 
 #: What a finished run's ``summary.json`` must hold.
@@ -154,7 +146,7 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
                 directory=run,
                 status=status,
                 summary=read_json(run / SUMMARY) if status == "finished" else {},
-                metrics=_read_metrics(run / METRICS),
+                metrics=read_metrics(run / METRICS),
                 problem=problem,
                 alpha=alphas[delay],
             )

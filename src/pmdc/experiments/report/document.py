@@ -8,6 +8,7 @@ from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
+from pmdc.experiments import extension
 from pmdc.experiments.blocks import mark
 from pmdc.experiments.grids import Grid
 from pmdc.experiments.report import teleop
@@ -122,10 +123,10 @@ def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
         "",
         "![teleop training curves](teleop_training.png)" if curves else "No curve yet.",
         "",
-        f"The same curves in figures: the mean over seeds in each {100 / teleop.CURVE_WINDOWS:g}% "
-        "of the cell's steps (columns: where each window ends), the change over the last "
-        "window, whether the curve still falls there (by more than "
-        f"{100 * teleop.STILL_FALLING:g}% of its level: such a cell gets more steps), and the "
+        "The same curves in figures: the mean over seeds in each "
+        f"{100 / extension.CURVE_WINDOWS:g}% of the cell's steps (columns: where each window "
+        "ends), the change over the last window, whether the curve still falls there (by more than "
+        f"{100 * extension.STILL_FALLING:g}% of its level: such a cell gets more steps), and the "
         "best classical controller's level on the same footing:",
         "",
         *mark("teleop-training", teleop.table_training(grid, cells)),
@@ -235,15 +236,24 @@ def _complete_seeds(runs: Sequence[Run]) -> str:
     return f"seed{'s' if len(complete) > 1 else ''} {named} complete"
 
 
-def _steps_per_run(grid: Grid) -> str:
-    """``80000 steps per learned run``, naming the cells whose ``run.steps`` differ."""
+def _steps_per_run(grid: Grid, directory: str | os.PathLike[str], seeds: int) -> str:
+    """``80000 steps per learned run``, naming the cells whose steps differ and the rule's.
+
+    A cell's steps are its ``run.steps`` override's, or the extension rule's where it gave the
+    cell more (:mod:`pmdc.experiments.extension`).
+    """
     other = {
-        job.name.rsplit("/", 1)[0].replace("/", " at "): job.steps
-        for job in grid.jobs(1)
+        extension.cell_of(job.name).replace("/", " at "): job.steps
+        for job in extension.extended(grid, grid.jobs(seeds), directory)
         if job.steps is not None and job.steps != grid.steps
     }
     cells = "; ".join(f"{steps} for {cell}" for cell, steps in other.items())
-    return f"{grid.steps} steps per learned run" + (f" ({cells})" if cells else "")
+    rule = (
+        ""
+        if grid.extend_steps is None
+        else f"; a cell whose curve still falls at {grid.steps} goes on to {grid.extend_steps}"
+    )
+    return f"{grid.steps} steps per learned run" + (f" ({cells})" if cells else "") + rule
 
 
 def _machine(finished: list[Run]) -> str:
@@ -278,8 +288,9 @@ def write_report(directory: str | os.PathLike[str]) -> Path:
     lines = [
         f"# Reproduction report: grid `{grid.name}`",
         "",
-        f"System `{grid.env_id}`, {_steps_per_run(grid)}, SAC preset `{grid.preset}`, "
-        f"{seeds} seeds, {grid.eval_episodes} evaluation episodes per run. "
+        f"System `{grid.env_id}`, {_steps_per_run(grid, directory, seeds)}, "
+        f"SAC preset `{grid.preset}`, {seeds} seeds, {grid.eval_episodes} evaluation episodes "
+        "per run. "
         f"{_machine(finished)}",
         "",
         *mark(

@@ -13,13 +13,13 @@ issue 18's goal cell by cell.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from pmdc.experiments.evaluation import Evaluation
+from pmdc.experiments.extension import CURVE_WINDOWS, mean_curve, still_falls
 from pmdc.experiments.grids import Grid, is_pd_row
 from pmdc.experiments.report.collect import Cells, Run
 from pmdc.experiments.report.statistics import improvement_probability, iqm, iqm_interval
@@ -241,27 +241,6 @@ def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
     return markdown_table(["method", *delay_labels(grid, grid.delays)], rows) if recorded else []
 
 
-#: The training curves' table: each cell's steps in this many equal windows.
-CURVE_WINDOWS = 8
-#: A curve that fell by more than this share of its level over its last window has not
-#: flattened: the rule, fixed before the teleop grid's cells were read, that gives such a cell
-#: more steps (README, "Which cells get more steps").
-STILL_FALLING = 0.03
-
-
-def training_curve(run: Run, steps: int, windows: int = CURVE_WINDOWS) -> np.ndarray:
-    """The run's training episodes' mean tracking error (m), per window of steps they end in.
-
-    ``steps`` is cut into ``windows`` equal windows; NaN where no episode ends in one.
-    """
-    ends = np.array([float(row["env_steps"]) for row in run.metrics])
-    errors = np.array([float(row["mean_tracking_error"]) for row in run.metrics])
-    window = np.minimum((ends - 1) * windows // steps, windows - 1).astype(int)
-    return np.array(
-        [errors[window == k].mean() if np.any(window == k) else np.nan for k in range(windows)]
-    )
-
-
 def all_steps_level(grid: Grid, cells: Cells, delay: str) -> float | None:
     """The best classical controller's tracking error (m) over every evaluation step, or None.
 
@@ -278,9 +257,9 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
     """The learned cells' training curves in figures: mean over seeds per window of steps (mm).
 
     The columns after the windows: the change over the last window (last minus the one before);
-    whether the curve still falls (by more than :data:`STILL_FALLING` of its last window's
-    level: the cell that gets more steps); the best classical controller's level on the same
-    footing (:func:`all_steps_level`). [] before any learned teleop run has finished.
+    whether the curve still falls (:func:`~pmdc.experiments.extension.still_falls`: the rule
+    that gives a cell more steps); the best classical controller's level on the same footing
+    (:func:`all_steps_level`). [] before any learned teleop run has finished.
     """
     rows = []
     for delay in grid.delays:
@@ -290,9 +269,7 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
             if not runs or "eval_tracking_error" not in runs[0].summary:
                 continue
             steps = max(int(run.summary["steps"]) for run in runs)
-            with warnings.catch_warnings():  # a window no episode ends in is NaN, not an error
-                warnings.simplefilter("ignore", RuntimeWarning)
-                curve = 1000 * np.nanmean([training_curve(run, steps) for run in runs], axis=0)
+            curve = 1000 * mean_curve([run.metrics for run in runs], steps)
             rows.append(
                 [
                     method_label(grid, method) + cells.count(method, delay),
@@ -300,7 +277,7 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
                     f"{steps // 1000}k" if steps >= 1000 else f"{steps}",
                     *(_millimetres(value) for value in curve),
                     _millimetres(curve[-1] - curve[-2], "+"),
-                    _still_falling(curve),
+                    {True: "yes", False: "no", None: "–"}[still_falls(curve)],
                     "–" if level is None else _millimetres(1000 * level),
                 ]
             )
@@ -315,13 +292,6 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
         "best classical",
     ]
     return markdown_table(header, rows) if rows else []
-
-
-def _still_falling(curve: np.ndarray) -> str:
-    """``yes`` for a curve whose last window fell by more than :data:`STILL_FALLING` of it."""
-    if not np.all(np.isfinite(curve[-2:])):
-        return "–"
-    return "yes" if curve[-2] - curve[-1] > STILL_FALLING * curve[-1] else "no"
 
 
 def _millimetres(value: float, sign: str = "") -> str:
