@@ -24,7 +24,7 @@ from pmdc.experiments.report.document import _steps_per_run
 from pmdc.experiments.report.tables import _failed_episodes
 from pmdc.experiments.rundir import EVALUATION, cpu_model
 from pmdc.experiments.runs import load_run
-from pmdc.experiments.sweep import prepare, run_sweep
+from pmdc.experiments.sweep import GRIDS, in_grid_order, pack_jobs, prepare, run_sweep
 from tests.experiments.sweeps import run_files, tiny, without_wall_time
 
 
@@ -364,3 +364,20 @@ def test_every_run_records_its_cpu_and_the_report_names_them(finished_sweep: Pat
     assert {summary["cpu"] for summary in summaries} == {cpu_model()}
     report = write_report(finished_sweep).read_text()
     assert f"Finished runs made on: {cpu_model()} ({len(summaries)})." in report
+
+
+def test_a_resumed_sweep_finishes_the_cells_it_had_begun_first() -> None:
+    jobs = GRIDS["teleop"].jobs()
+    done = {
+        *(f"sac/teleop-90-130/seed-{seed}" for seed in range(4)),
+        "asac/teleop-90-130/seed-0",
+        *(job.name for job in jobs if job.steps is None and job.name.endswith("seed-0")),
+    }
+    pending = [job for job in jobs if job.name not in done]
+    packs = pack_jobs(in_grid_order(pending, jobs), workers=2, seeds_per_process=1)
+    assert [pack[0].name for pack in packs[:6]] == [
+        "sac/teleop-90-130/seed-4",
+        *(f"asac/teleop-90-130/seed-{seed}" for seed in range(1, 5)),
+        "pmdc/teleop-90-130/seed-0",
+    ]
+    assert packs[-1][0].name == "pd-forecast/teleop-wifi/seed-4"

@@ -169,14 +169,11 @@ def pack_jobs(
     cells: dict[str, list[Job]] = {}
     packs: list[list[Job]] = []
     for job in jobs:
-        if isinstance(job.config, RunConfig):
-            key = json.dumps(dataclasses.replace(job.config, seed=0).as_dict(), sort_keys=True)
-            if key not in cells:
-                cells[key] = []
-                packs.append(cells[key])
-            cells[key].append(job)
-        else:
-            packs.append([job])
+        key = _pack_key(job)
+        if key not in cells:
+            cells[key] = []
+            packs.append(cells[key])
+        cells[key].append(job)
     size = seeds_per_process or max((len(pack) for pack in packs), default=1)
     packs = [pack[i : i + size] for pack in packs for i in range(0, len(pack), size)]
     while seeds_per_process is None and len(packs) < workers:
@@ -187,6 +184,25 @@ def pack_jobs(
         half = (len(pack) + 1) // 2
         packs[largest:largest] = [pack[:half], pack[half:]]
     return packs
+
+
+def in_grid_order(pending: Sequence[Job], jobs: Sequence[Job]) -> list[Job]:
+    """``pending``, some of ``jobs``, in the order :func:`pack_jobs` gives all of ``jobs``.
+
+    A learned cell's seeds come where its first seed is, finished or not, so that a sweep
+    resumed finishes the cells it had begun before it begins others.
+    """
+    first: dict[str, int] = {}
+    for index, job in enumerate(jobs):
+        first.setdefault(_pack_key(job), index)
+    return sorted(pending, key=lambda job: first[_pack_key(job)])  # stable: seeds keep order
+
+
+def _pack_key(job: Job) -> str:
+    """What the jobs packed together share: a learned cell's configuration, else the job."""
+    if isinstance(job.config, RunConfig):
+        return json.dumps(dataclasses.replace(job.config, seed=0).as_dict(), sort_keys=True)
+    return job.name
 
 
 def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -> list[Job]:
@@ -379,7 +395,7 @@ def _run_jobs(
     else:
         slots = workers or 1  # a cluster's size is not known before it starts
         runner = _run_ray
-    queue = pack_jobs(pending, slots, seeds_per_process)
+    queue = pack_jobs(in_grid_order(pending, jobs), slots, seeds_per_process)
     for outcome in runner(queue, root, workers, address):
         outcomes[outcome.name] = outcome
         report(outcome)
