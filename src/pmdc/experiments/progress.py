@@ -20,13 +20,19 @@ import os
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from pmdc.experiments.extension import extended
 from pmdc.experiments.grids import Job
-from pmdc.experiments.rundir import METRICS, SUMMARY, checked_directory, is_finished, read_json
+from pmdc.experiments.rundir import (
+    METRICS,
+    SUMMARY,
+    checked_directory,
+    is_finished,
+    read_json,
+    read_metrics,
+)
 from pmdc.experiments.sweep import SWEEP_FILE, load_sweep
 from pmdc.validation import check_integer
 
@@ -193,14 +199,7 @@ def _cost(run: Path, steps: int | None) -> float | None:
 def _steps_so_far(run: Path) -> int:
     """An unfinished learned run's steps at its last finished episode (0 before the first)."""
     try:
-        with open(run / METRICS, newline="") as file:
-            rows: list[dict[str, Any]] = list(csv.DictReader(file))
-    except (OSError, UnicodeDecodeError, csv.Error):
+        rows = read_metrics(run / METRICS)  # whole rows: one being written is left out
+        return int(rows[-1]["env_steps"]) if rows else 0
+    except (OSError, UnicodeDecodeError, csv.Error, KeyError, ValueError):
         return 0
-    for row in reversed(rows):  # a row being written as it is read may be cut short
-        if None not in row.values():
-            try:
-                return int(row["env_steps"])
-            except (KeyError, ValueError):
-                pass
-    return 0
