@@ -478,6 +478,11 @@ def _reproduce(args: argparse.Namespace) -> int:
             address=args.address,
             seeds_per_process=args.seeds_per_process,
             on_outcome=progress,
+            on_extend=lambda cell: print(
+                f"extended {cell}: its training curve still falls at {grid.steps} steps, so its "
+                f"runs go on to {grid.extend_steps}",
+                flush=True,
+            ),
         )
     except KeyboardInterrupt as stop:
         print("pmdc reproduce: interrupted; rerun the same command to continue", file=sys.stderr)

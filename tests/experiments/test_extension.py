@@ -116,7 +116,9 @@ def test_the_sweep_extends_the_cells_its_pass_finished(
     monkeypatch.setattr(extension, "still_falls", lambda curve: True)  # every curve falls
     grid = _grid(methods=("sac",), steps=600, extend_steps=900, checkpoint_every=300)
     out = tmp_path / "sweep"
-    outcomes = run_sweep(grid, out, workers=2, seeds_per_process=1)
+    told: list[str] = []
+    outcomes = run_sweep(grid, out, workers=2, seeds_per_process=1, on_extend=told.append)
+    assert told == ["sac/paper-90-130"]
     assert [(outcome.name, outcome.status) for outcome in outcomes] == [
         ("sac/paper-90-130/seed-0", "done"),
         ("sac/paper-90-130/seed-1", "done"),
@@ -129,7 +131,8 @@ def test_the_sweep_extends_the_cells_its_pass_finished(
         assert ends == sorted(ends) and ends[-1] >= 900
     assert {cell.steps_per_run for cell in sweep_progress(out)} == {900}
     before = (out / "sac/paper-90-130/seed-0/metrics.csv").read_text().splitlines()
-    again = run_sweep(grid, out, workers=2)
+    again = run_sweep(grid, out, workers=2, on_extend=told.append)
+    assert told == ["sac/paper-90-130"]  # finished at its extended steps: not told again
     assert {outcome.status for outcome in again} == {"skipped"}
     after = (out / "sac/paper-90-130/seed-0/metrics.csv").read_text().splitlines()
     assert [without_wall_time(row) for row in after] == [without_wall_time(row) for row in before]

@@ -284,6 +284,7 @@ def run_sweep(
     address: str | None = None,
     seeds_per_process: int | None = None,
     on_outcome: Callable[[Outcome], None] | None = None,
+    on_extend: Callable[[str], None] | None = None,
 ) -> list[Outcome]:
     """Run every unfinished job of ``grid`` into the sweep directory ``out``.
 
@@ -299,6 +300,8 @@ def run_sweep(
         seeds_per_process: the most seeds of a cell trained together (:func:`pack_jobs`;
             default: a cell's seeds, split while there are fewer processes than workers).
         on_outcome: called as each job ends.
+        on_extend: called with a cell's name (``<method>/<delay>``) when the extension rule
+            gives it the grid's ``extend_steps`` (:mod:`pmdc.experiments.extension`).
 
     Returns:
         The outcome of every job, in the grid's order.
@@ -327,16 +330,27 @@ def run_sweep(
     with _sweep_lock(out):
         # The sweep's own (a report's are its own business, its runs clean theirs).
         (out / f"{SWEEP_FILE}.tmp").unlink(missing_ok=True)
-        jobs = {job.name: job for job in extended(grid, prepare(grid, out, seeds), out)}
+        told = on_extend or (lambda cell: None)
+        jobs = {job.name: job for job in prepare(grid, out, seeds)}
 
-        def extend(outcome: Outcome) -> list[Job]:
-            """The jobs of the outcome's cell that the extension rule now gives more steps."""
-            cell = [job for job in jobs.values() if cell_of(job.name) == cell_of(outcome.name)]
+        def extend(among: list[Job]) -> list[Job]:
+            """The jobs ``among`` those that the extension rule now gives more steps."""
             longer = [
-                job for job, was in zip(extended(grid, cell, out), cell, strict=True) if job != was
+                job
+                for job, was in zip(extended(grid, among, out), among, strict=True)
+                if job != was
             ]
             jobs.update((job.name, job) for job in longer)
+            unfinished = (job for job in longer if not is_finished(out / job.name, job.steps))
+            for cell in dict.fromkeys(cell_of(job.name) for job in unfinished):
+                told(cell)  # once: a cell extended in an earlier session is not told again
             return longer
+
+        extend(list(jobs.values()))  # the cells finished before this sweep began
+
+        def extend_cell(outcome: Outcome) -> list[Job]:
+            cell = cell_of(outcome.name)
+            return extend([job for job in jobs.values() if cell_of(job.name) == cell])
 
         return _run_jobs(
             list(jobs.values()),
@@ -346,7 +360,7 @@ def run_sweep(
             address,
             seeds_per_process,
             on_outcome,
-            extend,
+            extend_cell,
         )
 
 
