@@ -288,7 +288,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--env", default=None, choices=pmdc.ENV_IDS, help="override the grid's system"
     )
     reproduce.add_argument(
-        "--steps", type=int, default=None, help="override the grid's steps per run"
+        "--steps",
+        type=int,
+        default=None,
+        help="override the grid's steps per run (and turn its extension rule off)",
     )
     reproduce.add_argument(
         "--report",
@@ -460,6 +463,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         if value is not None
     }
     grid = load_grid(args.grid)
+    if args.steps is not None:  # the rule's extend_steps belong to the grid's own steps
+        overrides["extend_steps"] = None
     if overrides:
         grid = Grid.from_dict({**grid.as_dict(), **overrides}, "the --env and --steps overrides")
 

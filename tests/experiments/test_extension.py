@@ -10,8 +10,9 @@ import pytest
 from pmdc.experiments import extension
 from pmdc.experiments.extension import extended, still_falls, training_curve
 from pmdc.experiments.progress import sweep_progress
+from pmdc.experiments.report import collect
 from pmdc.experiments.rundir import read_metrics
-from pmdc.experiments.sweep import run_sweep
+from pmdc.experiments.sweep import prepare, run_sweep
 from tests.experiments.sweeps import tiny, without_wall_time
 
 STEPS = 800  # the rule's 8 windows of 100 steps
@@ -93,7 +94,21 @@ def test_the_cells_whose_curve_still_falls_get_the_extended_steps(tmp_path: Path
 def test_a_cell_is_read_only_once_all_its_seeds_have_finished(tmp_path: Path) -> None:
     grid = _grid(methods=("sac",))
     _write_run(tmp_path / "sac/paper-90-130/seed-0", FALLING)
-    _write_run(tmp_path / "sac/paper-90-130/seed-1", FALLING, steps=STEPS // 2)  # a shorter run
+    _write_run(tmp_path / "sac/paper-90-130/seed-1", FALLING[:4], steps=STEPS // 2)  # shorter
+    assert set(_steps(extended(grid, grid.jobs(), tmp_path)).values()) == {STEPS}
+
+
+def test_a_run_going_on_past_the_steps_counts_as_having_trained_them(tmp_path: Path) -> None:
+    grid = _grid(methods=("sac",))
+    for seed in (0, 1):
+        _write_run(tmp_path / f"sac/paper-90-130/seed-{seed}", FALLING)
+    # Going on to more steps, a run has no summary until it finishes them.
+    (tmp_path / "sac/paper-90-130/seed-1/summary.json").unlink()
+    assert set(_steps(extended(grid, grid.jobs(), tmp_path)).values()) == {1600}
+    with (tmp_path / "sac/paper-90-130/seed-1/metrics.csv").open("w") as file:
+        file.write("env_steps,mean_tracking_error\n700,0.1\n")  # short of the 800 steps
+    assert set(_steps(extended(grid, grid.jobs(), tmp_path)).values()) == {STEPS}
+    (tmp_path / "sac/paper-90-130/seed-1/metrics.csv").write_bytes(b"\xff\xfe\x00")  # damaged
     assert set(_steps(extended(grid, grid.jobs(), tmp_path)).values()) == {STEPS}
 
 
@@ -136,3 +151,13 @@ def test_the_sweep_extends_the_cells_its_pass_finished(
     assert {outcome.status for outcome in again} == {"skipped"}
     after = (out / "sac/paper-90-130/seed-0/metrics.csv").read_text().splitlines()
     assert [without_wall_time(row) for row in after] == [without_wall_time(row) for row in before]
+    # A cell finished before the sweep began is read as it begins: the report and the progress
+    # count its runs unfinished until they have the steps the rule gives them.
+    longer = _grid(methods=("sac",), steps=600, extend_steps=1200, checkpoint_every=300)
+    prepare(longer, out)
+    assert {run.status for run in collect(out)[2]} == {"unfinished"}
+    assert {cell.steps_per_run for cell in sweep_progress(out)} == {1200}
+    outcomes = run_sweep(longer, out, workers=2, on_extend=told.append)
+    assert {outcome.status for outcome in outcomes} == {"done"}
+    assert told == ["sac/paper-90-130", "sac/paper-90-130"]
+    assert {run.status for run in collect(out)[2]} == {"finished"}

@@ -61,6 +61,25 @@ def test_resuming_gives_the_same_metrics_as_training_straight(tmp_path: Path, me
     assert first["eval_reward_mean"] == second["eval_reward_mean"]
 
 
+def test_a_run_stopped_in_its_final_evaluation_evaluates_on_resume(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    first = train(quick(steps=300), run, progress=False)
+    (run / "summary.json").unlink()  # as if killed after the final checkpoint, evaluating
+    before = rows(run)
+    again = train(quick(steps=300), run, resume=True, progress=False)
+    assert again["eval_reward_mean"] == first["eval_reward_mean"]
+    assert again["steps"] == first["steps"] and rows(run) == before  # no step trained again
+
+
+def test_a_run_stopped_past_its_steps_is_refused_on_resume(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    train(quick(steps=600, checkpoint_every=300), run, progress=False)
+    (run / "summary.json").unlink()  # as if stopped while going on to 600 from 300
+    with pytest.raises(ValueError, match=r"has trained 6\d\d steps, past the 300 asked for"):
+        train(quick(steps=300, checkpoint_every=300), run, resume=True, progress=False)
+    assert not (run / "summary.json").exists()
+
+
 def test_a_directory_with_another_run_is_refused(tmp_path: Path) -> None:
     train(quick(steps=100, checkpoint_every=100), tmp_path, progress=False)
     with pytest.raises(ValueError, match="already holds a run; pass resume=True"):

@@ -9,13 +9,14 @@ cell's runs go on from their final checkpoints to the grid's ``extend_steps``
 (:func:`pmdc.experiments.sweep.run_sweep` does it as soon as a cell's last seed finishes, or
 as it starts for a cell finished before).
 
-The rule reads a cell once every seed of it has finished the grid's steps, and only the episodes
-that ended within them, so it decides the same way after the runs have gone on. A cell whose
+The rule reads a cell once every seed of it has trained the grid's steps, and only the episodes
+that ended within them, so it decides the same way while the runs go on and after. A cell whose
 steps an override sets is left as the override says.
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import os
 import warnings
@@ -73,8 +74,10 @@ def still_falls(curve: np.ndarray) -> bool | None:
 def extended(grid: Grid, jobs: Sequence[Job], root: str | os.PathLike[str]) -> list[Job]:
     """``jobs`` with the grid's ``extend_steps`` for every cell the rule gives more steps.
 
-    A cell is read once each of its runs under ``root`` has finished the grid's steps; the
-    jobs are returned unchanged without ``extend_steps``.
+    A cell is read once each of its runs under ``root`` has trained the grid's steps
+    (:func:`_reached`); the jobs are returned unchanged without ``extend_steps``. None of them
+    may be training meanwhile: a run that has reached the steps but is still being evaluated
+    would be given more of them while its process holds it.
     """
     if grid.extend_steps is None:
         return list(jobs)
@@ -84,17 +87,34 @@ def extended(grid: Grid, jobs: Sequence[Job], root: str | os.PathLike[str]) -> l
             cells[cell_of(job.name)].append(job)
     longer = set()
     for cell, cell_jobs in cells.items():
-        runs = [Path(root) / job.name for job in cell_jobs]
-        if all(is_finished(run, grid.steps) for run in runs):
-            curve = mean_curve([read_metrics(run / METRICS) for run in runs], grid.steps)
-            if still_falls(curve):
-                longer.add(cell)
+        reached = [_reached(Path(root) / job.name, grid.steps) for job in cell_jobs]
+        metrics = [rows for rows in reached if rows is not None]
+        if len(metrics) == len(cell_jobs) and still_falls(mean_curve(metrics, grid.steps)):
+            longer.add(cell)
     return [
         dataclasses.replace(job, config=dataclasses.replace(job.config, steps=grid.extend_steps))
         if cell_of(job.name) in longer and isinstance(job.config, RunConfig)
         else job
         for job in jobs
     ]
+
+
+def _reached(run: Path, steps: int) -> list[dict[str, str]] | None:
+    """The run's ``metrics.csv`` rows if it has trained ``steps``, else ``None``.
+
+    A run has once it has finished them (its summary), or once its episodes reach them: a run
+    going on past them has no summary until it finishes its new steps, and a run stopped in its
+    final evaluation none yet. A ``metrics.csv`` that cannot be read counts as not there.
+    """
+    try:
+        rows = read_metrics(run / METRICS)
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return None
+    try:
+        trained = bool(rows) and float(rows[-1]["env_steps"]) >= steps
+    except (KeyError, ValueError):
+        return None
+    return rows if trained or is_finished(run, steps) else None
 
 
 def cell_of(run: str) -> str:

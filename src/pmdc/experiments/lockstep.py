@@ -197,7 +197,7 @@ class SeedRun:
             self.save()
             self.next_checkpoint += self.config.checkpoint_every
         if self.steps >= self.config.steps:
-            self._finish()
+            self.finish()
 
     def save(self) -> None:
         """Write ``checkpoints/latest.pt`` (to a temporary file, then renamed)."""
@@ -219,7 +219,7 @@ class SeedRun:
                 "its previous checkpoint"
             ) from None
 
-    def _finish(self) -> None:
+    def finish(self) -> None:
         """The final checkpoint, then the deterministic evaluation and ``summary.json``."""
         self.save()
         wall_time = time.perf_counter() - self.start
@@ -264,9 +264,11 @@ def run_lockstep(runs: Sequence[SeedRun], progress: bool | None) -> None:
     bar = _Progress(sum(r.config.steps for r in runs), sum(r.steps for r in runs), progress)
     overlapped = isinstance(runs[0].env, EnvProcess)
     deferred = [r for r in runs if getattr(r.env, "defer_training", False)]
-    active = [r for r in runs if r.running and r.steps < r.config.steps]
     for run in runs:
         run.seeds_together = len(runs)
+        if run.running and run.steps >= run.config.steps:  # stopped in its final evaluation
+            run.guarded(run.finish)
+    active = [r for r in runs if r.running]
     try:
         while active:
             for run in active:

@@ -331,36 +331,25 @@ def run_sweep(
         # The sweep's own (a report's are its own business, its runs clean theirs).
         (out / f"{SWEEP_FILE}.tmp").unlink(missing_ok=True)
         told = on_extend or (lambda cell: None)
-        jobs = {job.name: job for job in prepare(grid, out, seeds)}
 
-        def extend(among: list[Job]) -> list[Job]:
-            """The jobs ``among`` those that the extension rule now gives more steps."""
+        def extend(cell: list[Job]) -> list[Job]:
+            """The jobs of ``cell`` (none running) that the extension rule gives more steps."""
             longer = [
-                job
-                for job, was in zip(extended(grid, among, out), among, strict=True)
-                if job != was
+                job for job, was in zip(extended(grid, cell, out), cell, strict=True) if job != was
             ]
-            jobs.update((job.name, job) for job in longer)
-            unfinished = (job for job in longer if not is_finished(out / job.name, job.steps))
-            for cell in dict.fromkeys(cell_of(job.name) for job in unfinished):
-                told(cell)  # once: a cell extended in an earlier session is not told again
+            if any(not is_finished(out / job.name, job.steps) for job in longer):
+                told(cell_of(longer[0].name))  # each session while its runs have steps to go
             return longer
 
-        extend(list(jobs.values()))  # the cells finished before this sweep began
-
-        def extend_cell(outcome: Outcome) -> list[Job]:
-            cell = cell_of(outcome.name)
-            return extend([job for job in jobs.values() if cell_of(job.name) == cell])
-
         return _run_jobs(
-            list(jobs.values()),
+            prepare(grid, out, seeds),
             str(out.resolve()),
             backend,
             workers,
             address,
             seeds_per_process,
             on_outcome,
-            extend_cell,
+            extend,
         )
 
 
@@ -387,17 +376,31 @@ def _run_jobs(
     address: str | None,
     seeds_per_process: int | None,
     on_outcome: Callable[[Outcome], None] | None,
-    extend: Callable[[Outcome], list[Job]] = lambda outcome: [],
+    extend: Callable[[list[Job]], list[Job]] = lambda cell: [],
 ) -> list[Outcome]:
     """Run the unfinished ``jobs`` on ``backend``, in packs; every job's outcome, in order.
 
-    ``extend`` gives, as each job ends, the jobs that must now run with more steps: they go to
-    the front of the queue.
+    ``extend`` is given a learned cell's jobs when none of them is queued or running (first
+    every cell, then a cell as its last job ends): the jobs it returns, the cell's with more
+    steps, run next, and their outcomes replace the earlier ones.
     """
     report = on_outcome or (lambda outcome: None)
+    current = {job.name: job for job in jobs}
+    cells: dict[str, list[str]] = {}
+    for job in jobs:
+        if isinstance(job.config, RunConfig):
+            cells.setdefault(cell_of(job.name), []).append(job.name)
+
+    def longer(cell: str) -> list[Job]:
+        found = extend([current[name] for name in cells[cell]])
+        current.update((job.name, job) for job in found)
+        return found
+
+    for cell in cells:
+        longer(cell)
     outcomes: dict[str, Outcome] = {}
     pending = []
-    for job in jobs:
+    for job in current.values():
         if is_finished(Path(root) / job.name, job.steps):
             outcomes[job.name] = Outcome(job.name, "skipped")
             report(outcomes[job.name])
@@ -409,12 +412,17 @@ def _run_jobs(
     else:
         slots = workers or 1  # a cluster's size is not known before it starts
         runner = _run_ray
-    queue = pack_jobs(in_grid_order(pending, jobs), slots, seeds_per_process)
+    queue = pack_jobs(in_grid_order(pending, list(current.values())), slots, seeds_per_process)
+    waiting = {job.name for job in pending}
     for outcome in runner(queue, root, workers, address):
         outcomes[outcome.name] = outcome
         report(outcome)
-        longer = extend(outcome) if outcome.status == "done" else []
-        queue[:0] = pack_jobs(longer, slots, seeds_per_process)  # the runner takes them next
+        waiting.discard(outcome.name)
+        cell = cell_of(outcome.name)
+        if cell in cells and not waiting.intersection(cells[cell]):
+            more = longer(cell)
+            waiting.update(job.name for job in more)
+            queue[:0] = pack_jobs(more, slots, seeds_per_process)  # the runner takes them next
     return [outcomes[job.name] for job in jobs]
 
 
@@ -557,11 +565,10 @@ def _run_ray(
         else:
             ray.init(address=address, log_to_driver=False)
     task = ray.remote(num_cpus=1, max_retries=0)(run_pack)
-    limit = workers or len(queue) or 1
     running = dict[Any, list[Job]]()
     try:
         while queue or running:
-            while queue and len(running) < limit:
+            while queue and (workers is None or len(running) < workers):  # Ray queues the rest
                 pack = queue.pop(0)
                 running[task.remote(pack, root)] = pack
             ready, _ = ray.wait(list(running), num_returns=1)

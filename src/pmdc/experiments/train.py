@@ -426,6 +426,7 @@ def _train_held(
         _check_metrics(path / METRICS, checkpoint)
         finished = _finished_summary(path, config, checkpoint)
         if finished is None:
+            _check_not_past(path, config, checkpoint)
             pending.append((index, config, path, checkpoint))
         else:
             summaries[index] = finished
@@ -482,6 +483,26 @@ def _build_env(config: RunConfig, residual_kwargs: dict[str, Any] | None = None)
         residual_kwargs=residual_kwargs,
         **config.env.kwargs(),
     )
+
+
+def _check_not_past(out: Path, config: RunConfig, checkpoint: dict[str, Any] | None) -> None:
+    """Refuse an unfinished run whose checkpoint is past the episode that ends its steps.
+
+    A run's final checkpoint ends the first episode to reach ``config.steps``; one further on
+    was being trained on to more steps (given them by a ``run.steps`` override or the extension
+    rule) and stopped before it finished them.
+    """
+    if checkpoint is None or checkpoint["steps"] < config.steps or checkpoint["episode"] < 2:
+        return
+    with (out / METRICS).open(newline="") as file:  # whole up to the checkpoint: _check_metrics
+        rows = list(csv.reader(file))[1 : checkpoint["episode"] + 1]
+    if float(rows[-2][1]) >= config.steps:
+        raise ValueError(
+            f"the run in {str(out)!r} has trained {checkpoint['steps']} steps, past the "
+            f"{config.steps} asked for, and has not finished: it was being trained on to more "
+            "steps; ask for those again (the grid's extend_steps or run.steps), or train it "
+            "into a new --out"
+        )
 
 
 def _finished_summary(

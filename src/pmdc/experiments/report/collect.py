@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from pmdc.experiments.evaluation import Evaluation
+from pmdc.experiments.extension import extended
 from pmdc.experiments.grids import Grid, is_pd_row
 from pmdc.experiments.lockstep import METRIC_COLUMNS
 from pmdc.experiments.rundir import (
@@ -40,6 +41,7 @@ class Run:
     metrics: list[dict[str, str]] = field(default_factory=list)
     problem: str = ""  # what is wrong with a damaged run's files
     alpha: int = 0  # the delay's smallest action delay, in steps
+    steps: int | None = None  # a learned run's steps as the sweep asks (the extension rule's)
 
     @cached_property
     def policy_rewards(self) -> np.ndarray:
@@ -123,7 +125,7 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
     period = grid.system().control_period_ms
     alphas = {delay: grid.spec(delay).action_steps(period) for delay in grid.columns}
     runs = []
-    for job in grid.jobs(seeds):
+    for job in extended(grid, grid.jobs(seeds), directory):
         method, delay, seed = job.name.split("/")
         run = directory / job.name
         problem = ""
@@ -149,6 +151,7 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
                 metrics=read_metrics(run / METRICS),
                 problem=problem,
                 alpha=alphas[delay],
+                steps=job.steps,
             )
         )
     return grid, seeds, runs

@@ -268,7 +268,8 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
             runs = [run for run in cells.get(method, delay) if run.metrics]
             if not runs or "eval_tracking_error" not in runs[0].summary:
                 continue
-            steps = max(int(run.summary["steps"]) for run in runs)
+            # The steps the sweep asks of the cell, as the extension rule reads its curve.
+            steps = runs[0].steps or max(int(run.summary["steps"]) for run in runs)
             curve = 1000 * mean_curve([run.metrics for run in runs], steps)
             rows.append(
                 [
