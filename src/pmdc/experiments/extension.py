@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pmdc.experiments.grids import Grid, Job
-from pmdc.experiments.rundir import METRICS, is_finished, read_metrics
+from pmdc.experiments.rundir import METRICS, read_metrics
 from pmdc.experiments.train import RunConfig
 
 #: A curve is cut into this many equal windows of steps.
@@ -100,11 +100,12 @@ def extended(grid: Grid, jobs: Sequence[Job], root: str | os.PathLike[str]) -> l
 
 
 def _reached(run: Path, steps: int) -> list[dict[str, str]] | None:
-    """The run's ``metrics.csv`` rows if it has trained ``steps``, else ``None``.
+    """The run's ``metrics.csv`` rows if its episodes reach ``steps``, else ``None``.
 
-    A run has once it has finished them (its summary), or once its episodes reach them: a run
-    going on past them has no summary until it finishes its new steps, and a run stopped in its
-    final evaluation none yet. A ``metrics.csv`` that cannot be read counts as not there.
+    Its episodes, not its summary: a run going on past them has no summary until it finishes
+    its new steps, and a run stopped in its final evaluation none yet (a finished run's last
+    episode ends at its summary's steps). A ``metrics.csv`` that cannot be read counts as not
+    there.
     """
     try:
         rows = read_metrics(run / METRICS)
@@ -114,7 +115,7 @@ def _reached(run: Path, steps: int) -> list[dict[str, str]] | None:
         trained = bool(rows) and float(rows[-1]["env_steps"]) >= steps
     except (KeyError, ValueError):
         return None
-    return rows if trained or is_finished(run, steps) else None
+    return rows if trained else None
 
 
 def cell_of(run: str) -> str:
