@@ -3,14 +3,19 @@
 For every learned run of the sweep (finished ones; with ``--unfinished`` also those that have
 only a checkpoint), :func:`pmdc.experiments.inspection.look_inside` on the run's own held-out
 evaluation episodes: the tracking error of the policy, of the policy without its setpoint
-offset, with its gains held at their median, and of its mean action as a constant; the median
+offset, with its gains held at their median, and of its mean action as a constant (and, for a
+PMDC run, with its own ensemble's predicted operator as the setpoint, at the policy's gains and
+at the median gains held: the predictive PD on the run's ensemble; and the sweep's
+``pd-predictive`` row's tuned gains and lead for the same delay and seed on the run's ensemble,
+where the row has run); the median
 gains it chose; how much of the operator's coming motion its offset anticipates (the best lead,
 the slope, the share explained); its entropy coefficient, its critics' mean value against the
 return its rewards imply, and the share of saturated action components. Writes every run's
 figures to ``--out`` (JSON) and prints, last, a table of each cell's medians over its seeds.
 
     python benchmarks/teleop_look_inside.py --sweep runs/teleop --out results/teleop/inside.json \\
-        [--delays teleop-90-130] [--methods pmdc bpql] [--episodes 10] [--unfinished]
+        [--delays teleop-90-130] [--methods pmdc bpql] [--episodes 10] [--unfinished] \\
+        [--tuned-pd 40 0 2]
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ import torch
 import pmdc
 from pmdc.experiments.grids import is_pd_row
 from pmdc.experiments.inspection import look_inside
-from pmdc.experiments.rundir import CHECKPOINT, SUMMARY, atomic_write_json
+from pmdc.experiments.predictive import ROW as PREDICTIVE_ROW
+from pmdc.experiments.rundir import CHECKPOINT, SUMMARY, atomic_write_json, read_json
 from pmdc.experiments.sweep import load_sweep
 
 COLUMNS = (
@@ -35,6 +41,9 @@ COLUMNS = (
     "no offset",
     "constant gains",
     "constant action",
+    "predicted setpoint",
+    "predictive PD",
+    "tuned predictive PD",
     "Kp",
     "Kd",
     "offset (mm)",
@@ -48,10 +57,20 @@ COLUMNS = (
 )
 
 
-def figures(run_directory: Path, episodes: int | None) -> dict[str, Any]:
+def tuned_pd(row_directory: Path) -> tuple[float, float, float] | None:
+    """A finished ``pd-predictive`` row's tuned ``(kp, kd, lead_steps)``; ``None`` before."""
+    if not (row_directory / SUMMARY).is_file():
+        return None
+    summary = read_json(row_directory / SUMMARY)
+    return summary["kp"], summary["kd"], summary["lead_steps"]
+
+
+def figures(
+    run_directory: Path, episodes: int | None, tuned: tuple[float, float, float] | None
+) -> dict[str, Any]:
     """One run's row: the columns above, and the steps it had trained."""
     run = pmdc.load_run(run_directory)
-    inside = look_inside(run, episodes)
+    inside = look_inside(run, episodes, tuned)
     row: dict[str, Any] = {name: a.tracking_error for name, a in inside.ablations.items()}
     row["remote success"] = inside.ablations["policy"].remote_success
     row["Kp"], row["Kd"] = inside.gains[:2]
@@ -76,6 +95,14 @@ def main() -> None:
     parser.add_argument(
         "--unfinished", action="store_true", help="also runs with a checkpoint and no summary"
     )
+    parser.add_argument(
+        "--tuned-pd",
+        nargs=3,
+        type=float,
+        metavar=("KP", "KD", "LEAD"),
+        help="the tuned predictive PD's gains and lead for every PMDC run (default: the "
+        "sweep's pd-predictive row of the run's delay and seed, where it has run)",
+    )
     args = parser.parse_args()
     if args.out.suffix != ".json":
         parser.error(f"--out must be a .json file, got {str(args.out)!r}")
@@ -88,6 +115,8 @@ def main() -> None:
         unknown = sorted(set(chosen or ()) - set(allowed))
         if unknown:
             parser.error(f"{name} must be among {list(allowed)}, got {unknown}")
+    if args.tuned_pd and not all(0 <= value < float("inf") for value in args.tuned_pd):
+        parser.error(f"--tuned-pd must be three numbers >= 0, got {args.tuned_pd}")
     if args.episodes is not None and args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     torch.set_num_threads(1)
@@ -101,7 +130,11 @@ def main() -> None:
                     args.unfinished and (directory / CHECKPOINT).is_file()
                 )
                 if ready:
-                    rows[name] = figures(directory, args.episodes)
+                    row = args.sweep / PREDICTIVE_ROW / delay / f"seed-{seed}"
+                    tuned = None
+                    if method in ("pmdc", "pmdc-absp"):
+                        tuned = tuple(args.tuned_pd) if args.tuned_pd else tuned_pd(row)
+                    rows[name] = figures(directory, args.episodes, tuned)
                     print(name, json.dumps(rows[name]), flush=True)
     if not rows:
         parser.error(f"no learned run of {str(args.sweep)!r} to look at")
@@ -113,7 +146,9 @@ def main() -> None:
     for cell in cells:
         members = [row for name, row in rows.items() if name.rsplit("/", 1)[0] == cell]
         values = [
-            np.median([row[column] for row in members]) if column in members[0] else np.nan
+            np.median([row[column] for row in members if column in row])
+            if any(column in row for row in members)
+            else np.nan
             for column in COLUMNS
         ]
         print(f"| {cell} | {len(members)} | " + " | ".join(f"{v:.3g}" for v in values) + " |")

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,8 +13,9 @@ POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 
 @pytest.mark.parametrize("method", ["pmdc", "pmdc-absp"])
-def test_stable_baselines3_sac_trains_on_it_unchanged(method: str) -> None:
+def test_stable_baselines3_sac_trains_on_it_unchanged(method: str, tmp_path: Path) -> None:
     from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
 
     env = pmdc.make_env(
         POINT_MASS,
@@ -30,6 +33,7 @@ def test_stable_baselines3_sac_trains_on_it_unchanged(method: str) -> None:
         seed=0,
         device="cpu",
     )
+    agent.set_logger(configure(str(tmp_path), []))  # its default logger leaves a folder in /tmp
     agent.learn(total_timesteps=300)
     assert agent.num_timesteps == 300
     assert env.model.gradient_steps > 0  # the ensemble trained alongside

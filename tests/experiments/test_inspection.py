@@ -8,6 +8,7 @@ import pytest
 import torch
 
 import pmdc
+from pmdc.correction import PredictiveDelayCorrection, PredictivePD
 from pmdc.experiments.evaluation import evaluate
 from pmdc.experiments.inspection import OFFSET, _ActionLog, look_inside, offset_lead
 from pmdc.experiments.rundir import CHECKPOINT, POLICY, SUMMARY, read_json
@@ -17,12 +18,15 @@ from pmdc.experiments.train import RunConfig, train
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 
-def teleop_run(out: Path, command: str) -> Path:
+def teleop_run(out: Path, command: str, method: str = "sac") -> Path:
+    # PMDC behind a playout buffer, its ensemble trained within the run's few steps.
+    buffered = ["env.controller=buffer", "pmdc.dynamics.learning_starts=50"]
+    buffered = buffered if method == "pmdc" else []
     config = RunConfig(
-        method="sac", env_id=POINT_MASS, preset="quick", delay="none", steps=200,
+        method=method, env_id=POINT_MASS, preset="quick", delay="none", steps=200,
         eval_episodes=2,
     ).overridden([
-        f"env.command={command}", "env.observation=scene", "env.operator=human",
+        f"env.command={command}", "env.observation=scene", "env.operator=human", *buffered,
         "run.delay=teleop-90-130",
     ])  # fmt: skip
     train(config, out, progress=False)
@@ -58,9 +62,33 @@ def test_a_gains_run_has_no_offset_to_look_at(tmp_path: Path) -> None:
     assert inside.offset is None
 
 
+def test_a_pmdc_run_is_set_against_its_own_predictor(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run = pmdc.load_run(teleop_run(tmp_path / "pmdc", "gains+setpoint", method="pmdc"))
+    inside = look_inside(run, episodes=1)
+    assert {"predicted setpoint", "predictive PD"} <= set(inside.ablations)
+    # A policy that is the predictive PD: both rows replace its action by itself.
+    env = run.make_env()
+    assert isinstance(env, PredictiveDelayCorrection)
+    monkeypatch.setattr(run, "policy", PredictivePD(env, kp=20.0, kd=2.5))
+    env.close()
+    inside = look_inside(run, episodes=1, tuned_pd=(20.0, 2.5, 0.0))
+    policy = inside.ablations["policy"].tracking_error
+    assert inside.ablations["tuned predictive PD"].tracking_error == policy
+    with pytest.raises(ValueError, match="kp must be in"):
+        look_inside(run, tuned_pd=(1000.0, 0.0, 0.0))
+    # Equal but for float32 rounding: the predictive PD sends float32 actions.
+    assert inside.ablations["predicted setpoint"].tracking_error == pytest.approx(policy, rel=1e-6)
+    assert inside.ablations["predictive PD"].tracking_error == pytest.approx(policy, rel=1e-4)
+    assert inside.ablations["no offset"].tracking_error != policy  # it predicts a motion
+
+
 def test_a_paper_run_and_bad_episodes_are_refused(setpoint_run: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="episodes must be an integer >= 1, got 0"):
         look_inside(pmdc.load_run(setpoint_run), episodes=0)
+    with pytest.raises(ValueError, match=r"tuned_pd needs a PMDC run .* got method 'sac'"):
+        look_inside(pmdc.load_run(setpoint_run), tuned_pd=(20.0, 2.5, 0.0))
     config = RunConfig(
         method="sac", env_id=POINT_MASS, preset="quick", delay="paper-90-130", steps=100,
         eval_episodes=1,

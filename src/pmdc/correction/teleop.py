@@ -124,6 +124,9 @@ class PredictivePD:
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """The packet's action for PMDC's observation: the gains and the setpoint's offset."""
+        return np.concatenate([self.gain_action, self.offset(observation)]).astype(np.float32)
+
+    def offset(self, observation: np.ndarray) -> np.ndarray:
+        """The setpoint's offset (action units) that puts it at the predicted operator."""
         predicted = observation[6:9] + self._lead * observation[9:12]
-        offset = np.clip((predicted - observation[self._now]) / self._bound, -1.0, 1.0)
-        return np.concatenate([self.gain_action, offset]).astype(np.float32)
+        return np.clip((predicted - observation[self._now]) / self._bound, -1.0, 1.0)

@@ -9,7 +9,13 @@ PMDC ensemble frozen):
   then follows the position the packet left with), its gains held at their median over its own
   evaluation, and the whole action replaced by its mean there (a constant policy that ignores
   what it sees). "Do the gains matter once the setpoint is predicted" is the constant-gains row
-  against the policy's.
+  against the policy's. A PMDC run (its ensemble predicts the operator when the packet lands)
+  has two more: the policy's gains with its own ensemble's predicted operator as the setpoint
+  (``predicted setpoint``), and that setpoint with the median gains held (``predictive PD``,
+  :class:`~pmdc.correction.PredictivePD` on the run's ensemble, no lead), and if asked the
+  predictive PD with given tuned gains and lead (``tuned predictive PD``: a sweep's
+  ``pd-predictive`` row's, on the run's ensemble rather than the row's own): "does the RL add
+  anything over its own predictor" is the policy's row against these.
 * **The offset's lead** (:func:`offset_lead`): how much of the operator's coming motion the
   offset anticipates. The packet of step ``t`` leaves with the operator's position after step
   ``t - 1``; an offset that anticipates the operator's position ``d`` steps later is the
@@ -38,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from pmdc.correction import PredictiveDelayCorrection, PredictivePD
 from pmdc.delays import parse_delay
 from pmdc.envs.teleop import SENT, local_site_of
 from pmdc.experiments.evaluation import Evaluation, evaluate
@@ -108,7 +115,8 @@ class LookInside:
 
     Attributes:
         ablations: tracking and remote success of ``policy``, ``no offset`` (absent under
-            ``command="gains"``), ``constant gains`` and ``constant action``.
+            ``command="gains"``), ``constant gains`` and ``constant action``; for a PMDC run
+            with an offset also ``predicted setpoint`` and ``predictive PD``.
         gains: the median ``(Kp, Kd)`` the remote applied over the operator's episode, once
             the first sent packet had landed, and their interquartile ranges,
             ``(kp, kd, kp_iqr, kd_iqr)`` (NaN where none landed within it).
@@ -213,15 +221,23 @@ def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
     return CriticState(alpha, q.mean().item(), implied, saturated)
 
 
-def look_inside(run: TrainedRun, episodes: int | None = None) -> LookInside:
+def look_inside(
+    run: TrainedRun,
+    episodes: int | None = None,
+    tuned_pd: tuple[float, float, float] | None = None,
+) -> LookInside:
     """Ablations, gains, the offset's lead and the critic of ``run`` (see the module).
 
     Args:
         run: a teleop-layout run from :func:`pmdc.load_run`.
         episodes: evaluation episodes per variant (default: the run's own ``eval_episodes``).
+        tuned_pd: a PMDC run's only: the gains and lead ``(kp, kd, lead_steps)`` of a tuned
+            predictive PD (a sweep's ``pd-predictive`` row's) to run on the run's own ensemble,
+            the ablation ``tuned predictive PD``.
 
     Raises:
-        ValueError: for a run of the paper's layout, or a bad ``episodes``.
+        ValueError: for a run of the paper's layout, a bad ``episodes``, or a ``tuned_pd`` for
+            a run that is not PMDC's with a setpoint offset or with gains out of bounds.
     """
     config = run.config
     episodes = config.eval_episodes if episodes is None else episodes
@@ -229,8 +245,18 @@ def look_inside(run: TrainedRun, episodes: int | None = None) -> LookInside:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     env = run.make_env()
     try:
-        if local_site_of(env) is None:
+        site = local_site_of(env)
+        if site is None:
             raise ValueError(f"run {str(run.directory)!r} is not of the teleoperation layout")
+        with_offset = site.system.command == "gains+setpoint"
+        tuned = None
+        if tuned_pd is not None:
+            if not isinstance(env, PredictiveDelayCorrection) or not with_offset:
+                raise ValueError(
+                    "tuned_pd needs a PMDC run with command='gains+setpoint', got method "
+                    f"{config.method!r} with command {site.system.command!r}"
+                )
+            tuned = PredictivePD(env, *tuned_pd)
         log = _ActionLog(env)
         trained = evaluate(log, run.policy, episodes, config.seed)
         assert trained.settling is not None  # the teleop layout's evaluation records it
@@ -239,11 +265,17 @@ def look_inside(run: TrainedRun, episodes: int | None = None) -> LookInside:
         median_gains = np.median(actions[operating][:, GAINS], axis=0)
         mean_action = actions[operating].mean(axis=0)
         variants: dict[str, Policy] = {}
-        with_offset = actions.shape[-1] > 2
         if with_offset:
             variants["no offset"] = _replacing(run.policy, OFFSET, np.zeros(3))
         variants["constant gains"] = _replacing(run.policy, GAINS, median_gains)
         variants["constant action"] = lambda _observation: mean_action
+        if with_offset and isinstance(env, PredictiveDelayCorrection):
+            kp, kd = site.system.gain_bounds.gains_from_action(median_gains)
+            predictor = PredictivePD(env, float(kp), float(kd))
+            variants["predicted setpoint"] = _replacing(run.policy, OFFSET, predictor.offset)
+            variants["predictive PD"] = predictor
+        if tuned is not None:
+            variants["tuned predictive PD"] = tuned
         results = {"policy": _ablation(trained)}
         for name, policy in variants.items():
             results[name] = _ablation(evaluate(env, policy, episodes, config.seed))
@@ -266,12 +298,15 @@ def look_inside(run: TrainedRun, episodes: int | None = None) -> LookInside:
     return LookInside(results, gains, offset, critic_state(run, actions))
 
 
-def _replacing(policy: Policy, part: slice, values: np.ndarray) -> Policy:
-    """``policy`` with the components ``part`` of every action set to ``values``."""
+def _replacing(policy: Policy, part: slice, values: np.ndarray | Policy) -> Policy:
+    """``policy`` with the components ``part`` of every action set to ``values``.
+
+    ``values`` is an array, or a function of the observation that gives them.
+    """
 
     def replaced(observation: np.ndarray) -> np.ndarray:
         action = np.array(policy(observation), dtype=np.float64)
-        action[part] = values
+        action[part] = values(observation) if callable(values) else values
         return action
 
     return replaced
