@@ -25,8 +25,10 @@ PMDC ensemble frozen):
   ``d = k + 1``: the packet lands after ``k`` steps and its setpoint is held over the next.
 * **The critic** (:func:`critic_state`): the entropy coefficient; the twin critics' mean value
   on the replay's transitions against the return their rewards imply, ``mean reward /
-  (1 - gamma)`` (what the critic would hold with the entropy bonus gone); and the share of the
-  policy's action components within 0.05 of the bounds (the tanh saturated).
+  (1 - gamma)`` (what the critic would hold with the entropy bonus gone, for a policy as good
+  as the replay's average behaviour: a policy better than its early transitions is valued above
+  it without error); and the share of the policy's action components within 0.05 of the bounds
+  (the tanh saturated).
 
 Example:
     >>> import pmdc  # doctest: +SKIP
