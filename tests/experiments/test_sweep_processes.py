@@ -1,5 +1,6 @@
 """Sweeps as processes: killed, terminated, or on Ray, against the local backend."""
 
+import json
 import os
 import signal
 import subprocess
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from pmdc.experiments import extension
 from pmdc.experiments.report import collect, write_report
 from pmdc.experiments.sweep import run_sweep
 from tests.experiments.sweeps import reproduce_command, run_files, tiny
@@ -58,16 +60,21 @@ def test_a_terminated_sweep_stops_its_workers(tmp_path: Path) -> None:
     assert {path: path.stat().st_size for path in out.rglob("*") if path.is_file()} == sizes
 
 
-def test_the_ray_backend_writes_what_the_local_one_does(tmp_path: Path) -> None:
+def test_the_ray_backend_writes_what_the_local_one_does(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     ray = pytest.importorskip("ray")
-    grid = tiny(seeds=1, delays=("paper-90-130",), methods=("sac", "pmdc"))
-    run_sweep(grid, tmp_path / "local", workers=2)
+    # Every learned cell's curve "still falls": both backends extend them as their runs end.
+    monkeypatch.setattr(extension, "still_falls", lambda curve: True)
+    grid = tiny(seeds=1, delays=("paper-90-130",), methods=("sac", "pmdc"), extend_steps=1200)
+    told: dict[str, list[str]] = {"local": [], "ray": []}
+    run_sweep(grid, tmp_path / "local", workers=2, on_extend=told["local"].append)
     temporary = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # Ray's socket paths must be short
     old_home = os.environ.get("HOME")
     os.environ["HOME"] = temporary
     try:
         ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temporary, log_to_driver=False)
-        outcomes = run_sweep(grid, tmp_path / "ray", backend="ray")
+        outcomes = run_sweep(grid, tmp_path / "ray", backend="ray", on_extend=told["ray"].append)
     finally:
         ray.shutdown()
         if old_home is not None:
@@ -75,3 +82,8 @@ def test_the_ray_backend_writes_what_the_local_one_does(tmp_path: Path) -> None:
     assert {outcome.status for outcome in outcomes} == {"done"}
     local, remote = run_files(tmp_path / "local"), run_files(tmp_path / "ray")
     assert local == remote and len(local) == 3 + 3 * 4  # PD: no metrics.csv
+    learned = ["pmdc/paper-90-130", "sac/none", "sac/paper-90-130"]  # the quick grid's cells
+    assert sorted(told["ray"]) == sorted(told["local"]) == learned
+    for cell in learned:
+        summary = json.loads((tmp_path / f"ray/{cell}/seed-0/summary.json").read_text())
+        assert summary["steps"] >= 1200
