@@ -7,7 +7,7 @@ offset, with its gains held at their median, and of its mean action as a constan
 PMDC run, with its own ensemble's predicted operator as the setpoint, at the policy's gains and
 at the median gains held: the predictive PD on the run's ensemble; and the sweep's
 ``pd-predictive`` row's tuned gains and lead for the same delay and seed on the run's ensemble,
-where the row has run); the median
+where the row has run, and the policy's offsets at those gains); the median
 gains it chose; how much of the operator's coming motion its offset anticipates (the best lead,
 the slope, the share explained); its entropy coefficient, its critics' mean value against the
 return its rewards imply, and the share of saturated action components. Writes every run's
@@ -43,6 +43,7 @@ COLUMNS = (
     "constant action",
     "predicted setpoint",
     "predictive PD",
+    "tuned gains",
     "tuned predictive PD",
     "Kp",
     "Kd",

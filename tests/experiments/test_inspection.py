@@ -76,6 +76,7 @@ def test_a_pmdc_run_is_set_against_its_own_predictor(
     inside = look_inside(run, episodes=1, tuned_pd=(20.0, 2.5, 0.0))
     policy = inside.ablations["policy"].tracking_error
     assert inside.ablations["tuned predictive PD"].tracking_error == policy
+    assert inside.ablations["tuned gains"].tracking_error == pytest.approx(policy, rel=1e-6)
     with pytest.raises(ValueError, match="kp must be in"):
         look_inside(run, tuned_pd=(1000.0, 0.0, 0.0))
     # Equal but for float32 rounding: the predictive PD sends float32 actions.

@@ -14,8 +14,10 @@ PMDC ensemble frozen):
   (``predicted setpoint``), and that setpoint with the median gains held (``predictive PD``,
   :class:`~pmdc.correction.PredictivePD` on the run's ensemble, no lead), and if asked the
   predictive PD with given tuned gains and lead (``tuned predictive PD``: a sweep's
-  ``pd-predictive`` row's, on the run's ensemble rather than the row's own): "does the RL add
-  anything over its own predictor" is the policy's row against these.
+  ``pd-predictive`` row's, on the run's ensemble rather than the row's own) and the policy's
+  offsets at those gains (``tuned gains``): "does the RL add anything over its own predictor"
+  is the policy's row against these, the offsets and the gains each the policy's or the
+  predictor's.
 * **The offset's lead** (:func:`offset_lead`): how much of the operator's coming motion the
   offset anticipates. The packet of step ``t`` leaves with the operator's position after step
   ``t - 1``; an offset that anticipates the operator's position ``d`` steps later is the
@@ -118,7 +120,8 @@ class LookInside:
     Attributes:
         ablations: tracking and remote success of ``policy``, ``no offset`` (absent under
             ``command="gains"``), ``constant gains`` and ``constant action``; for a PMDC run
-            with an offset also ``predicted setpoint`` and ``predictive PD``.
+            with an offset also ``predicted setpoint`` and ``predictive PD`` (and, given
+            ``tuned_pd``, ``tuned gains`` and ``tuned predictive PD``).
         gains: the median ``(Kp, Kd)`` the remote applied over the operator's episode, once
             the first sent packet had landed, and their interquartile ranges,
             ``(kp, kd, kp_iqr, kd_iqr)`` (NaN where none landed within it).
@@ -235,7 +238,8 @@ def look_inside(
         episodes: evaluation episodes per variant (default: the run's own ``eval_episodes``).
         tuned_pd: a PMDC run's only: the gains and lead ``(kp, kd, lead_steps)`` of a tuned
             predictive PD (a sweep's ``pd-predictive`` row's) to run on the run's own ensemble,
-            the ablation ``tuned predictive PD``.
+            the ablation ``tuned predictive PD``, and the policy's offsets at those gains,
+            ``tuned gains``.
 
     Raises:
         ValueError: for a run of the paper's layout, a bad ``episodes``, or a ``tuned_pd`` for
@@ -277,6 +281,7 @@ def look_inside(
             variants["predicted setpoint"] = _replacing(run.policy, OFFSET, predictor.offset)
             variants["predictive PD"] = predictor
         if tuned is not None:
+            variants["tuned gains"] = _replacing(run.policy, GAINS, tuned.gain_action)
             variants["tuned predictive PD"] = tuned
         results = {"policy": _ablation(trained)}
         for name, policy in variants.items():
