@@ -5,10 +5,13 @@ distance from the predicted operator, when the packet lands). For a finished ``p
 ``pmdc-absp`` run of the teleoperation layout this drives the run's own environment (its frozen
 ensemble) with the predictive PD (:class:`pmdc.correction.PredictivePD`: the ensemble's
 forecast of the operator as the setpoint, no lead) at each of a few fixed gain pairs, on the
-run's own held-out evaluation episodes, and prints per pair the credited tracking error (the
-mean of minus the credited reward over the operator's episode) beside the true one (the
-evaluation's, at the environment). Last, the Spearman rank correlation between the two over the
-pairs (1: the credited reward orders the gains as the true tracking does).
+run's own held-out evaluation episodes, and prints per pair the credited tracking error (minus
+the credited reward) beside the true one (the evaluation's, at the environment), both averaged
+over the same environment steps: the credit of agent step ``t`` is that of the state after
+environment step ``t + alpha``, so the steps compared are ``alpha`` to the operator episode's
+end (the first ``alpha`` steps, before any sent packet lands, and the settling steps left out).
+Last, the Spearman rank correlation between the two over the pairs (1: the credited reward
+orders the gains as the true tracking does).
 
     python benchmarks/teleop_credit_by_gains.py runs/teleop/pmdc/teleop-90-130/seed-0 \\
         [--gains 5,3.75 10,2.5 20,2.5 40,0 60,0]
@@ -25,25 +28,39 @@ from scipy.stats import spearmanr
 
 from pmdc.correction import PredictiveDelayCorrection, PredictivePD
 from pmdc.delays import parse_delay
+from pmdc.envs.pd import GainBounds
 from pmdc.experiments.evaluation import evaluate, evaluation_seed
 from pmdc.experiments.runs import load_run
 
 DEFAULT_GAINS = ("5,3.75", "10,2.5", "20,2.5", "40,0", "60,0")
 
 
-def credited_error(env: PredictiveDelayCorrection, policy: PredictivePD, seeds: list[int]) -> float:
-    """Mean of minus the credited reward (m) over the operator's episode, past its settling."""
+def credited_errors(env: PredictiveDelayCorrection, policy: PredictivePD, seed: int) -> np.ndarray:
+    """Minus the credited reward (m) of each agent step of one episode that runs the system."""
     credited = []
-    for seed in seeds:
-        observation, _ = env.reset(seed=seed)
-        done = False
-        while not done:
-            observation, reward, terminated, truncated, info = env.step(policy(observation))
-            done = terminated or truncated
-            system = info.get("environment_info")
-            if system is not None and not system["settling"]:
-                credited.append(-float(reward))
-    return float(np.mean(credited))
+    observation, _ = env.reset(seed=seed)
+    done = False
+    while not done:
+        observation, reward, terminated, truncated, info = env.step(policy(observation))
+        done = terminated or truncated
+        if "environment_info" in info:  # the channel steps on, with no system step, at the end
+            credited.append(-float(reward))
+    return np.asarray(credited)
+
+
+def aligned_errors(
+    env: PredictiveDelayCorrection, policy: PredictivePD, episodes: int, seed: int
+) -> tuple[float, float]:
+    """The credited and the true tracking error (m), over the same environment steps."""
+    evaluation = evaluate(env, policy, episodes, seed)
+    assert evaluation.settling is not None  # the teleop layout's evaluation records it
+    alpha, credited, true = env.alpha, [], []
+    for episode in range(episodes):
+        end = int((~evaluation.settling[episode]).sum())  # the operator's episode's steps
+        errors = credited_errors(env, policy, evaluation_seed(seed, episode))
+        credited.append(errors[: end - alpha])  # step t credits the state after t + alpha
+        true.append(-evaluation.rewards[episode, alpha:end])
+    return float(np.concatenate(credited).mean()), float(np.concatenate(true).mean())
 
 
 def main() -> None:
@@ -55,8 +72,11 @@ def main() -> None:
     for text in args.gains:
         try:
             kp, kd = (float(value) for value in text.split(","))
-        except ValueError:
-            parser.error(f"--gains must be KP,KD pairs of numbers, got {text!r}")
+            GainBounds().action_from_gains(kp, kd)  # both systems' bounds
+        except ValueError as error:
+            parser.error(
+                f"--gains must be KP,KD pairs within the gain bounds, got {text!r} ({error})"
+            )
         pairs.append((kp, kd))
     if len(pairs) < 2:
         parser.error(f"--gains needs at least two pairs to rank, got {len(pairs)}")
@@ -64,18 +84,20 @@ def main() -> None:
     teleop = parse_delay(run.config.delay).layout == "teleop"
     if run.config.method not in ("pmdc", "pmdc-absp") or not teleop:
         parser.error(f"run must be a teleop pmdc or pmdc-absp run, got {run.config.method}")
+    if run.config.env.command != "gains+setpoint":
+        parser.error(
+            f"run must send a setpoint (command gains+setpoint), got {run.config.env.command}"
+        )
     torch.set_num_threads(1)
     env = run.make_env()
     assert isinstance(env, PredictiveDelayCorrection)
-    episodes, seed = run.config.eval_episodes, run.config.seed
+    credited, true = [], []
     try:
-        policies = [PredictivePD(env, kp, kd) for kp, kd in pairs]  # gains checked before work
-        seeds = [evaluation_seed(seed, episode) for episode in range(episodes)]
-        credited, true = [], []
-        for (kp, kd), policy in zip(pairs, policies, strict=True):
-            credited.append(1000 * credited_error(env, policy, seeds))
-            evaluation = evaluate(env, policy, episodes, seed)
-            true.append(1000 * evaluation.summary()["eval_tracking_error"])
+        for kp, kd in pairs:
+            policy = PredictivePD(env, kp, kd)
+            errors = aligned_errors(env, policy, run.config.eval_episodes, run.config.seed)
+            credited.append(1000 * errors[0])
+            true.append(1000 * errors[1])
             print(f"Kp {kp:g} Kd {kd:g}: credited {credited[-1]:.1f} mm, true {true[-1]:.1f} mm")
     finally:
         env.close()

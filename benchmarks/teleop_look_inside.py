@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 import pmdc
+from pmdc.envs.pd import GainBounds
 from pmdc.experiments.grids import is_pd_row
 from pmdc.experiments.inspection import look_inside
 from pmdc.experiments.predictive import ROW as PREDICTIVE_ROW
@@ -71,7 +72,8 @@ def figures(
 ) -> dict[str, Any]:
     """One run's row: the columns above, and the steps it had trained."""
     run = pmdc.load_run(run_directory)
-    inside = look_inside(run, episodes, tuned)
+    setpoint = run.config.env.command == "gains+setpoint"  # the paper's action has no offset
+    inside = look_inside(run, episodes, tuned if setpoint else None)
     row: dict[str, Any] = {name: a.tracking_error for name, a in inside.ablations.items()}
     row["remote success"] = inside.ablations["policy"].remote_success
     row["Kp"], row["Kd"] = inside.gains[:2]
@@ -116,8 +118,14 @@ def main() -> None:
         unknown = sorted(set(chosen or ()) - set(allowed))
         if unknown:
             parser.error(f"{name} must be among {list(allowed)}, got {unknown}")
-    if args.tuned_pd and not all(0 <= value < float("inf") for value in args.tuned_pd):
-        parser.error(f"--tuned-pd must be three numbers >= 0, got {args.tuned_pd}")
+    if args.tuned_pd:
+        kp, kd, lead = args.tuned_pd
+        try:
+            GainBounds().action_from_gains(kp, kd)  # both systems' bounds
+        except ValueError as error:
+            parser.error(f"--tuned-pd's gains must be within the bounds: {error}")
+        if not 0 <= lead < float("inf"):
+            parser.error(f"--tuned-pd's lead must be a number >= 0, got {lead}")
     if args.episodes is not None and args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     torch.set_num_threads(1)
@@ -147,8 +155,8 @@ def main() -> None:
     for cell in cells:
         members = [row for name, row in rows.items() if name.rsplit("/", 1)[0] == cell]
         values = [
-            np.median([row[column] for row in members if column in row])
-            if any(column in row for row in members)
+            np.median([row[column] for row in members])
+            if all(column in row for row in members)  # no median over a part of the seeds
             else np.nan
             for column in COLUMNS
         ]
