@@ -128,6 +128,34 @@ def test_the_predictive_pd_sends_the_predicted_operator_position() -> None:
     np.testing.assert_allclose(action[2:], [(0.1 + 0.04) / 0.25, 0.0, -1.0], rtol=1e-6)
 
 
+def test_the_forecast_frame_sends_what_the_predictive_pd_sends_from_a_zero_offset() -> None:
+    def pmdc_env(frame: str) -> PredictiveDelayCorrection:
+        env = pmdc.make_env(
+            POINT_MASS, delay="teleop-90-130", method="pmdc", seed=0, controller="buffer",
+            command="gains+setpoint", observation="scene",
+            pmdc_kwargs={"model": drift, "setpoint_frame": frame},
+        )  # fmt: skip
+        assert isinstance(env, PredictiveDelayCorrection)
+        return env
+
+    framed, local = pmdc_env("forecast"), pmdc_env("local")
+    predictive = PredictivePD(local, kp=30.0, kd=2.5)
+    zero_offset = np.concatenate([predictive.gain_action, np.zeros(3)])
+    framed_observation, _ = framed.reset(seed=3)
+    local_observation, _ = local.reset(seed=3)
+    offsets = []
+    for _ in range(30):
+        offsets.append(predictive.offset(local_observation))
+        framed_observation, *_, framed_info = framed.step(zero_offset)
+        local_observation, *_, local_info = local.step(predictive(local_observation))
+        np.testing.assert_allclose(framed_info["command"], local_info["command"], atol=1e-6)
+        seen = local.state_dim + 3  # the prediction and the hand now; the histories differ
+        np.testing.assert_allclose(framed_observation[:seen], local_observation[:seen], atol=1e-6)
+    assert np.abs(offsets).max() > 0.05  # the drifting model's forecast is not the hand now
+    with pytest.raises(ValueError, match="setpoint_frame must be one of"):
+        pmdc_env("remote")
+
+
 def test_the_predictive_pd_refuses_what_it_cannot_steer() -> None:
     paper = pmdc.make_env(POINT_MASS, delay="paper-90-130", method="pmdc", seed=0)
     with pytest.raises(ValueError, match="PredictivePD needs PMDC's view of the teleop layout"):
@@ -140,8 +168,10 @@ def test_the_predictive_pd_refuses_what_it_cannot_steer() -> None:
         PredictivePD(teleop_pmdc(), 30, 0, lead_steps=-1)
 
 
-@pytest.mark.parametrize("method", ["pmdc", "pmdc-absp"])
-def test_pmdc_trains_in_the_teleop_layout(tmp_path: Path, method: str) -> None:
+@pytest.mark.parametrize(
+    ("method", "frame"), [("pmdc", "local"), ("pmdc-absp", "local"), ("pmdc", "forecast")]
+)
+def test_pmdc_trains_in_the_teleop_layout(tmp_path: Path, method: str, frame: str) -> None:
     config = RunConfig(
         method=method,
         env_id=POINT_MASS,
@@ -156,10 +186,29 @@ def test_pmdc_trains_in_the_teleop_layout(tmp_path: Path, method: str) -> None:
             "env.command=gains+setpoint",
             "env.observation=scene",
             "run.delay=teleop-90-130",
+            f"pmdc.setpoint_frame={frame}",
         ]
     )
     summary = train(config, tmp_path / method, progress=False)
     assert summary["steps"] >= 400 and np.isfinite(summary["eval_reward_mean"])
+    env = pmdc.load_run(tmp_path / method).make_env()
+    assert isinstance(env, PredictiveDelayCorrection) and env.setpoint_frame == frame
+
+
+def test_a_setpoint_frame_without_a_forecast_is_refused_before_any_work(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"pmdc\.setpoint_frame must be one of"):
+        RunConfig(method="pmdc").overridden(["pmdc.setpoint_frame=remote"])
+    sac = RunConfig(method="sac", env_id=POINT_MASS, delay="teleop-90-130").overridden(
+        ["pmdc.setpoint_frame=forecast"]
+    )
+    with pytest.raises(ValueError, match="is for methods 'pmdc' and 'pmdc-absp'"):
+        train(sac, tmp_path / "sac", progress=False)
+    paper = RunConfig(method="pmdc", env_id=POINT_MASS, delay="paper-90-130").overridden(
+        ["pmdc.setpoint_frame=forecast"]
+    )
+    with pytest.raises(ValueError, match=r"needs a teleop delay and env\.command='gains\+"):
+        train(paper, tmp_path / "paper", progress=False)
+    assert not any(tmp_path.iterdir())  # nothing written
 
 
 def test_a_random_forward_delay_without_the_buffer_is_refused_before_any_work() -> None:

@@ -17,6 +17,10 @@ from pmdc.envs.teleop import LocalSite, local_site_of
 from pmdc.learning.dynamics import DynamicsConfig, EnsembleDynamics
 
 PREDICTORS: dict[str, type[StatePredictor]] = {"sbsp": SBSP, "absp": ABSP}
+#: What the teleop action's setpoint offset is relative to (``setpoint_frame``).
+SETPOINT_FRAMES = ("local", "forecast")
+#: The teleop action's setpoint offset, and the operator's position in the predicted state.
+OFFSET, FORECAST = slice(2, 5), slice(6, 9)
 
 
 class PredictiveDelayCorrection(
@@ -86,6 +90,13 @@ class PredictiveDelayCorrection(
         learn: collect transitions and train at all (``False``: a frozen model).
         defer_training: count the scheduled gradient steps instead of taking them.
         seed: seeds the default ensemble.
+        setpoint_frame: the teleop layout's setpoint offset is the agent's action relative to
+            the local arm now (``"local"``, what the local site applies) or relative to the
+            ensemble's forecast of the operator when the packet lands (``"forecast"``: the
+            wrapper adds the forecast's offset to the action's, clipped to the bound, before
+            it sends the packet, so the zero offset puts the setpoint at the forecast, as
+            :class:`~pmdc.correction.PredictivePD` does; the agent's history keeps its own
+            actions). ``"forecast"`` needs ``command="gains+setpoint"``.
 
     Example:
         >>> import pmdc
@@ -111,6 +122,7 @@ class PredictiveDelayCorrection(
         learn: bool = True,
         defer_training: bool = False,
         seed: int = 0,
+        setpoint_frame: str = "local",
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self,
@@ -120,6 +132,7 @@ class PredictiveDelayCorrection(
             learn=learn,
             defer_training=defer_training,
             seed=seed,
+            setpoint_frame=setpoint_frame,
         )
         gym.Wrapper.__init__(self, env)
         if not isinstance(env, (RandomDelay, LocalSite)) or not isinstance(
@@ -148,6 +161,18 @@ class PredictiveDelayCorrection(
         ):
             raise TypeError("PMDC needs Box observation and action spaces")
         self.site = local_site_of(env)
+        if setpoint_frame not in SETPOINT_FRAMES:
+            raise ValueError(
+                f"setpoint_frame must be one of {list(SETPOINT_FRAMES)}, got {setpoint_frame!r}"
+            )
+        if setpoint_frame == "forecast" and (
+            self.site is None or self.site.system.command != "gains+setpoint"
+        ):
+            raise ValueError(
+                "setpoint_frame='forecast' needs the teleop layout with command='gains+setpoint'"
+            )
+        self.setpoint_frame = setpoint_frame
+        self._forecast_offset = np.zeros(3)  # the forecast's offset, in action units
         self.alpha = alpha
         state_dim = self.state_dim = state_space.shape[0]
         self._commands = (
@@ -214,7 +239,11 @@ class PredictiveDelayCorrection(
         self, action: np.ndarray
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Send ``action`` through the channel and predict one step further."""
-        observation, _, terminated, truncated, info = self.env.step(action)
+        sent = action
+        if self.setpoint_frame == "forecast":
+            sent = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+            sent[OFFSET] = np.clip(sent[OFFSET] + self._forecast_offset, -1.0, 1.0)
+        observation, _, terminated, truncated, info = self.env.step(sent)
         time = self._step + 1 - info["observation_age"]
         self._step += 1
         new_state = None
@@ -286,7 +315,11 @@ class PredictiveDelayCorrection(
     def _augmented(self, prediction: np.ndarray, observation: np.ndarray) -> np.ndarray:
         parts = [prediction]
         if self.site is not None:  # the local position now, which the setpoint offset adds to
-            parts.append(np.asarray(observation[LOCAL_PART][:3], dtype=np.float64))
+            local_now = np.asarray(observation[LOCAL_PART][:3], dtype=np.float64)
+            parts.append(local_now)
+            if self.setpoint_frame == "forecast":
+                offset = (prediction[FORECAST] - local_now) / self.site.system.offset_bound
+                self._forecast_offset = np.clip(offset, -1.0, 1.0)
         if len(parts) == 1 and not self.history_length:
             return prediction
         return np.concatenate([*parts, *self._history])

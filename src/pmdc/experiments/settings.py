@@ -22,6 +22,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
+from pmdc.correction.wrappers import SETPOINT_FRAMES
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.envs.teleop import DEFAULT_OFFSET_BOUND
 from pmdc.learning.dynamics import DynamicsConfig
@@ -76,11 +77,21 @@ class PMDCConfig:
         train_every: agent steps between the ensemble's training calls (0: never).
         gradient_steps: gradient steps per training call.
         dynamics: the ensemble's hyper-parameters.
+        setpoint_frame: the teleop setpoint offset relative to the local arm now (``"local"``)
+            or to the ensemble's forecast of the operator (``"forecast"``).
     """
 
     train_every: int = 1
     gradient_steps: int = 1
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    setpoint_frame: str = "local"
+
+    def __post_init__(self) -> None:
+        if self.setpoint_frame not in SETPOINT_FRAMES:
+            raise ValueError(
+                f"pmdc.setpoint_frame must be one of {list(SETPOINT_FRAMES)}, got "
+                f"{self.setpoint_frame!r}"
+            )
 
     def kwargs(self) -> dict[str, Any]:
         """The wrapper's keyword arguments."""
@@ -88,6 +99,7 @@ class PMDCConfig:
             "train_every": self.train_every,
             "gradient_steps": self.gradient_steps,
             "dynamics_config": self.dynamics,
+            "setpoint_frame": self.setpoint_frame,
         }
 
 

@@ -202,6 +202,26 @@ def _check_residual(config: RunConfig) -> None:
         )
 
 
+def _check_setpoint_frame(config: RunConfig) -> None:
+    """Refuse ``pmdc.setpoint_frame="forecast"`` where there is no forecast to frame.
+
+    Before any work, like :func:`_check_residual`, when the run starts.
+    """
+    if config.pmdc.setpoint_frame == "local":
+        return
+    if config.method not in ("pmdc", "pmdc-absp"):
+        raise ValueError(
+            f"pmdc.setpoint_frame={config.pmdc.setpoint_frame!r} is for methods 'pmdc' and "
+            f"'pmdc-absp' (their ensemble forecasts the operator), got method {config.method!r}"
+        )
+    if parse_delay(config.delay).layout != "teleop" or config.env.command != "gains+setpoint":
+        raise ValueError(
+            f"pmdc.setpoint_frame={config.pmdc.setpoint_frame!r} needs a teleop delay and "
+            f"env.command='gains+setpoint', got delay {config.delay!r} and command "
+            f"{config.env.command!r}"
+        )
+
+
 def _prepare(config: RunConfig, out: Path, *, resume: bool, load: bool) -> dict[str, Any] | None:
     """Check the run directory before any work; the checkpoint to resume from, if ``load``."""
     config_path, checkpoint_path = out / CONFIG, out / CHECKPOINT
@@ -370,6 +390,7 @@ def train_seeds(
     for config, path in zip(configs, paths, strict=True):
         if config.method == "forecast-residual":
             _check_residual(config)
+        _check_setpoint_frame(config)
         _prepare(config, path, resume=resume, load=False)  # every check before the first write
     created = [not path.exists() for path in paths]
     try:
