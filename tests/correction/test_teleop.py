@@ -138,17 +138,23 @@ def test_the_forecast_frame_sends_what_the_predictive_pd_sends_from_a_zero_offse
         assert isinstance(env, PredictiveDelayCorrection)
         return env
 
-    framed, local = pmdc_env("forecast"), pmdc_env("local")
+    # The same packets: a zero offset in the forecast frame, the predictive PD in either.
+    framed, framed_pd, local = pmdc_env("forecast"), pmdc_env("forecast"), pmdc_env("local")
     predictive = PredictivePD(local, kp=30.0, kd=2.5)
+    in_frame = PredictivePD(framed_pd, kp=30.0, kd=2.5)
     zero_offset = np.concatenate([predictive.gain_action, np.zeros(3)])
     framed_observation, _ = framed.reset(seed=3)
+    in_frame_observation, _ = framed_pd.reset(seed=3)
     local_observation, _ = local.reset(seed=3)
     offsets = []
     for _ in range(30):
         offsets.append(predictive.offset(local_observation))
+        assert not local.frame_offset(local_observation).any()
         framed_observation, *_, framed_info = framed.step(zero_offset)
+        in_frame_observation, *_, in_frame_info = framed_pd.step(in_frame(in_frame_observation))
         local_observation, *_, local_info = local.step(predictive(local_observation))
-        np.testing.assert_allclose(framed_info["command"], local_info["command"], atol=1e-6)
+        for info in (framed_info, in_frame_info):
+            np.testing.assert_allclose(info["command"], local_info["command"], atol=1e-6)
         seen = local.state_dim + 3  # the prediction and the hand now; the histories differ
         np.testing.assert_allclose(framed_observation[:seen], local_observation[:seen], atol=1e-6)
     assert np.abs(offsets).max() > 0.05  # the drifting model's forecast is not the hand now

@@ -18,9 +18,11 @@ from pmdc.experiments.train import RunConfig, train
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 
-def teleop_run(out: Path, command: str, method: str = "sac") -> Path:
+def teleop_run(out: Path, command: str, method: str = "sac", frame: str = "local") -> Path:
     # PMDC behind a playout buffer, its ensemble trained within the run's few steps.
-    buffered = ["env.controller=buffer", "pmdc.dynamics.learning_starts=50"]
+    buffered = [
+        "env.controller=buffer", "pmdc.dynamics.learning_starts=50", f"pmdc.setpoint_frame={frame}"
+    ]  # fmt: skip
     buffered = buffered if method == "pmdc" else []
     config = RunConfig(
         method=method, env_id=POINT_MASS, preset="quick", delay="none", steps=200,
@@ -62,10 +64,11 @@ def test_a_gains_run_has_no_offset_to_look_at(tmp_path: Path) -> None:
     assert inside.offset is None
 
 
+@pytest.mark.parametrize("frame", ["local", "forecast"])
 def test_a_pmdc_run_is_set_against_its_own_predictor(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, frame: str
 ) -> None:
-    run = pmdc.load_run(teleop_run(tmp_path / "pmdc", "gains+setpoint", method="pmdc"))
+    run = pmdc.load_run(teleop_run(tmp_path / "pmdc", "gains+setpoint", "pmdc", frame))
     inside = look_inside(run, episodes=1)
     assert {"predicted setpoint", "predictive PD"} <= set(inside.ablations)
     # A policy that is the predictive PD: both rows replace its action by itself.

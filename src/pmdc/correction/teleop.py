@@ -121,12 +121,18 @@ class PredictivePD:
         self._bound = system.offset_bound
         self._lead = float(lead_steps) * system.dt if system.local_velocity else 0.0
         self._now = slice(env.state_dim, env.state_dim + 3)
+        self._env = env
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """The packet's action for PMDC's observation: the gains and the setpoint's offset."""
         return np.concatenate([self.gain_action, self.offset(observation)]).astype(np.float32)
 
     def offset(self, observation: np.ndarray) -> np.ndarray:
-        """The setpoint's offset (action units) that puts it at the predicted operator."""
+        """The setpoint's offset (action units) that puts it at the predicted operator.
+
+        In the environment's setpoint frame: under ``setpoint_frame="forecast"`` less the
+        forecast's offset, which the environment adds back.
+        """
         predicted = observation[6:9] + self._lead * observation[9:12]
-        return np.clip((predicted - observation[self._now]) / self._bound, -1.0, 1.0)
+        offset = np.clip((predicted - observation[self._now]) / self._bound, -1.0, 1.0)
+        return offset - self._env.frame_offset(observation)

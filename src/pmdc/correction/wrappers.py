@@ -173,6 +173,7 @@ class PredictiveDelayCorrection(
             )
         self.setpoint_frame = setpoint_frame
         self._forecast_offset = np.zeros(3)  # the forecast's offset, in action units
+        self.last_sent: np.ndarray | None = None  # the action the last step sent, framed
         self.alpha = alpha
         state_dim = self.state_dim = state_space.shape[0]
         self._commands = (
@@ -243,6 +244,7 @@ class PredictiveDelayCorrection(
         if self.setpoint_frame == "forecast":
             sent = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
             sent[OFFSET] = np.clip(sent[OFFSET] + self._forecast_offset, -1.0, 1.0)
+        self.last_sent = np.asarray(sent)
         observation, _, terminated, truncated, info = self.env.step(sent)
         time = self._step + 1 - info["observation_age"]
         self._step += 1
@@ -318,11 +320,27 @@ class PredictiveDelayCorrection(
             local_now = np.asarray(observation[LOCAL_PART][:3], dtype=np.float64)
             parts.append(local_now)
             if self.setpoint_frame == "forecast":
-                offset = (prediction[FORECAST] - local_now) / self.site.system.offset_bound
-                self._forecast_offset = np.clip(offset, -1.0, 1.0)
+                self._forecast_offset = self._forecast_offset_of(prediction, local_now)
         if len(parts) == 1 and not self.history_length:
             return prediction
         return np.concatenate([*parts, *self._history])
+
+    def frame_offset(self, observation: np.ndarray) -> np.ndarray:
+        """The offset (action units) the setpoint frame adds to an action for ``observation``.
+
+        Zeros in the ``"local"`` frame; in the ``"forecast"`` frame the forecast's offset from
+        the hand now, so that ``offset - frame_offset(observation)`` is the action that sends a
+        local-frame ``offset`` (within the bound).
+        """
+        if self.setpoint_frame == "local":
+            return np.zeros(3)
+        now = observation[self.state_dim : self.state_dim + 3]
+        return self._forecast_offset_of(observation[: self.state_dim], now)
+
+    def _forecast_offset_of(self, prediction: np.ndarray, local_now: np.ndarray) -> np.ndarray:
+        assert self.site is not None  # the forecast frame is the teleop layout's
+        offset = (prediction[FORECAST] - local_now) / self.site.system.offset_bound
+        return np.clip(offset, -1.0, 1.0)
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
         extra: dict[str, Any] = {"model_evaluations": self.predictor.evaluations}

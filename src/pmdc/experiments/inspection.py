@@ -9,7 +9,9 @@ PMDC ensemble frozen):
   then follows the position the packet left with), its gains held at their median over its own
   evaluation, and the whole action replaced by its mean there (a constant policy that ignores
   what it sees). "Do the gains matter once the setpoint is predicted" is the constant-gains row
-  against the policy's. A PMDC run (its ensemble predicts the operator when the packet lands)
+  against the policy's (in PMDC's forecast setpoint frame the offset the frame adds is
+  undone for ``no offset``, kept for the constant action, and counted in the lead below). A PMDC
+  run (its ensemble predicts the operator when the packet lands)
   has two more: the policy's gains with its own ensemble's predicted operator as the setpoint
   (``predicted setpoint``), and that setpoint with the median gains held (``predictive PD``,
   :class:`~pmdc.correction.PredictivePD` on the run's ensemble, no lead), and if asked the
@@ -138,7 +140,9 @@ class LookInside:
 class _ActionLog(gym.Wrapper[Any, Any, Any, Any]):
     """Each environment step's action and whether a sent packet (not the initial one) applied.
 
-    The actions are clipped as the local site clips them. The channel goes on stepping after
+    The actions are clipped as the local site clips them; ``sent`` holds what the local site
+    got (under PMDC's ``setpoint_frame="forecast"`` the offset plus the forecast's, else the
+    action). The channel goes on stepping after
     the environment's episode ends, until the last observation arrives; those steps run no
     environment step and are not logged. (The wrapper hides a PMDC view's ``learn`` from
     :func:`evaluate`: :meth:`TrainedRun.make_env` has already frozen the ensemble.)
@@ -147,10 +151,12 @@ class _ActionLog(gym.Wrapper[Any, Any, Any, Any]):
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
         self.episodes: list[list[np.ndarray]] = []
+        self.sent: list[list[np.ndarray]] = []
         self.landed: list[list[bool]] = []
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self.episodes.append([])
+        self.sent.append([])
         self.landed.append([])
         return self.env.reset(**kwargs)
 
@@ -158,7 +164,11 @@ class _ActionLog(gym.Wrapper[Any, Any, Any, Any]):
         result = self.env.step(action)
         info = result[4]
         if "environment_info" in info:
-            self.episodes[-1].append(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0))
+            chosen = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+            self.episodes[-1].append(chosen)
+            # What the local site got: a PMDC view's setpoint frame may add to the offset.
+            sent = getattr(self.env, "last_sent", None)
+            self.sent[-1].append(chosen if sent is None else np.asarray(sent, dtype=np.float64))
             self.landed[-1].append(bool(info["applied_action"][SENT] >= 0))
         return result
 
@@ -271,8 +281,9 @@ def look_inside(
         median_gains = np.median(actions[operating][:, GAINS], axis=0)
         mean_action = actions[operating].mean(axis=0)
         variants: dict[str, Policy] = {}
-        if with_offset:
-            variants["no offset"] = _replacing(run.policy, OFFSET, np.zeros(3))
+        if with_offset:  # the hand now as the setpoint, whatever the setpoint frame adds
+            frame = getattr(env, "frame_offset", lambda _observation: np.zeros(3))
+            variants["no offset"] = _replacing(run.policy, OFFSET, lambda o: -frame(o))
         variants["constant gains"] = _replacing(run.policy, GAINS, median_gains)
         variants["constant action"] = lambda _observation: mean_action
         if with_offset and isinstance(env, PredictiveDelayCorrection):
@@ -298,7 +309,7 @@ def look_inside(
         gains = (float("nan"),) * 4
     offset = None
     if with_offset:
-        offsets = actions[..., OFFSET] * config.env.offset_bound
+        offsets = np.asarray(log.sent)[..., OFFSET] * config.env.offset_bound
         forward, _ = parse_delay(config.delay).distributions(config.env.control_period_ms)
         max_lead = 2 * forward.max_steps + 2  # room for a lead past the packet's landing
         offset = offset_lead(offsets, trained.local_positions, operating, max_lead)
