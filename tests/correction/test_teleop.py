@@ -138,28 +138,49 @@ def test_the_forecast_frame_sends_what_the_predictive_pd_sends_from_a_zero_offse
         assert isinstance(env, PredictiveDelayCorrection)
         return env
 
-    # The same packets: a zero offset in the forecast frame, the predictive PD in either.
-    framed, framed_pd, local = pmdc_env("forecast"), pmdc_env("forecast"), pmdc_env("local")
-    predictive = PredictivePD(local, kp=30.0, kd=2.5)
-    in_frame = PredictivePD(framed_pd, kp=30.0, kd=2.5)
-    zero_offset = np.concatenate([predictive.gain_action, np.zeros(3)])
-    framed_observation, _ = framed.reset(seed=3)
-    in_frame_observation, _ = framed_pd.reset(seed=3)
-    local_observation, _ = local.reset(seed=3)
+    # The same packets: a zero offset in the forecast frame, the predictive PD in either (with
+    # a lead too, which may point away from the forecast).
+    envs = {name: pmdc_env(name.split("/")[0]) for name in ("forecast/zero", "forecast/pd",
+            "local/pd", "forecast/lead", "local/lead")}  # fmt: skip
+    policies = {
+        name: PredictivePD(env, kp=30.0, kd=2.5, lead_steps=12 if "lead" in name else 0)
+        for name, env in envs.items()
+    }
+    zero_offset = np.concatenate([policies["forecast/zero"].gain_action, np.zeros(3)])
+    policies["forecast/zero"] = lambda _observation: zero_offset  # type: ignore[assignment]
+    observations = {name: env.reset(seed=3)[0] for name, env in envs.items()}
     offsets = []
     for _ in range(30):
-        offsets.append(predictive.offset(local_observation))
-        assert not local.frame_offset(local_observation).any()
-        framed_observation, *_, framed_info = framed.step(zero_offset)
-        in_frame_observation, *_, in_frame_info = framed_pd.step(in_frame(in_frame_observation))
-        local_observation, *_, local_info = local.step(predictive(local_observation))
-        for info in (framed_info, in_frame_info):
-            np.testing.assert_allclose(info["command"], local_info["command"], atol=1e-6)
-        seen = local.state_dim + 3  # the prediction and the hand now; the histories differ
-        np.testing.assert_allclose(framed_observation[:seen], local_observation[:seen], atol=1e-6)
+        offsets.append(PredictivePD(envs["local/pd"], 30.0, 2.5).offset(observations["local/pd"]))
+        assert not envs["local/pd"].frame_offset(observations["local/pd"]).any()
+        commands = {}
+        for name, env in envs.items():
+            observations[name], *_, info = env.step(policies[name](observations[name]))
+            commands[name] = info["command"]
+        for framed, local in (("forecast/zero", "local/pd"), ("forecast/pd", "local/pd"),
+                              ("forecast/lead", "local/lead")):  # fmt: skip
+            np.testing.assert_allclose(commands[framed], commands[local], atol=1e-6)
+        seen = envs["local/pd"].state_dim + 3  # the prediction and the hand now
+        np.testing.assert_allclose(
+            observations["forecast/zero"][:seen], observations["local/pd"][:seen], atol=1e-6
+        )
     assert np.abs(offsets).max() > 0.05  # the drifting model's forecast is not the hand now
     with pytest.raises(ValueError, match="setpoint_frame must be one of"):
         pmdc_env("remote")
+
+
+def test_the_forecast_frame_clips_the_offset_once_with_the_forecasts() -> None:
+    env = pmdc.make_env(
+        POINT_MASS, delay="teleop-90-130", method="pmdc", seed=0, controller="buffer",
+        command="gains+setpoint", observation="scene", pmdc_kwargs={"setpoint_frame": "forecast"},
+    )  # fmt: skip
+    assert isinstance(env, PredictiveDelayCorrection)
+    env.reset(seed=0)
+    env._forecast_offset = np.array([0.8, -0.8, 0.0])  # a forecast far from the hand
+    # What a predictive PD leading against the forecast sends: beyond [-1, 1] before the frame.
+    env.step(np.array([0.0, 0.0, -1.3, 1.5, 2.0]))
+    assert env.last_sent is not None
+    np.testing.assert_allclose(env.last_sent[2:], [-0.5, 0.7, 1.0])
 
 
 def test_the_predictive_pd_refuses_what_it_cannot_steer() -> None:

@@ -86,6 +86,8 @@ def test_a_pmdc_run_is_set_against_its_own_predictor(
     assert inside.ablations["predicted setpoint"].tracking_error == pytest.approx(policy, rel=1e-6)
     assert inside.ablations["predictive PD"].tracking_error == pytest.approx(policy, rel=1e-4)
     assert inside.ablations["no offset"].tracking_error != policy  # it predicts a motion
+    # The lead reads the offsets sent, the frame's included (the actions' are zero there).
+    assert inside.offset is not None and inside.offset.mean_offset > 0
 
 
 def test_a_paper_run_and_bad_episodes_are_refused(setpoint_run: Path, tmp_path: Path) -> None:

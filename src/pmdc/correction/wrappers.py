@@ -241,10 +241,11 @@ class PredictiveDelayCorrection(
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Send ``action`` through the channel and predict one step further."""
         sent = action
-        if self.setpoint_frame == "forecast":
-            sent = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-            sent[OFFSET] = np.clip(sent[OFFSET] + self._forecast_offset, -1.0, 1.0)
-        self.last_sent = np.asarray(sent)
+        if self.setpoint_frame == "forecast":  # the offset clipped once, with the forecast's
+            raw = np.asarray(action, dtype=np.float64)
+            sent = np.clip(raw, -1.0, 1.0)
+            sent[OFFSET] = np.clip(raw[OFFSET] + self._forecast_offset, -1.0, 1.0)
+        self.last_sent = np.clip(np.asarray(sent, dtype=np.float64), -1.0, 1.0)  # as applied
         observation, _, terminated, truncated, info = self.env.step(sent)
         time = self._step + 1 - info["observation_age"]
         self._step += 1
