@@ -13,14 +13,14 @@ from pmdc.correction.predictors import ABSP, SBSP, KnownPart, Model, StatePredic
 from pmdc.correction.teleop import COMMAND_SIZE, LOCAL_PART, AppliedCommands, pd_input_features
 from pmdc.delays import RandomDelay
 from pmdc.delays.views import channel_of, initial_action_of
-from pmdc.envs.teleop import LocalSite, local_site_of
+from pmdc.envs.teleop import OFFSET, LocalSite, local_site_of
 from pmdc.learning.dynamics import DynamicsConfig, EnsembleDynamics
 
 PREDICTORS: dict[str, type[StatePredictor]] = {"sbsp": SBSP, "absp": ABSP}
 #: What the teleop action's setpoint offset is relative to (``setpoint_frame``).
 SETPOINT_FRAMES = ("local", "forecast")
-#: The teleop action's setpoint offset, and the operator's position in the predicted state.
-OFFSET, FORECAST = slice(2, 5), slice(6, 9)
+#: The operator's position in the predicted state.
+FORECAST = slice(6, 9)
 
 
 class PredictiveDelayCorrection(
@@ -173,7 +173,9 @@ class PredictiveDelayCorrection(
             )
         self.setpoint_frame = setpoint_frame
         self._forecast_offset = np.zeros(3)  # the forecast's offset, in action units
-        self.last_sent: np.ndarray | None = None  # the action the last step sent, framed
+        # The forecast frame's last sent action (the offset with the forecast's); ``None`` in
+        # the local frame, where the action is what is sent.
+        self.last_sent: np.ndarray | None = None
         self.alpha = alpha
         state_dim = self.state_dim = state_space.shape[0]
         self._commands = (
@@ -243,9 +245,8 @@ class PredictiveDelayCorrection(
         sent = action
         if self.setpoint_frame == "forecast":  # the offset clipped once, with the forecast's
             raw = np.asarray(action, dtype=np.float64)
-            sent = np.clip(raw, -1.0, 1.0)
+            sent = self.last_sent = np.clip(raw, -1.0, 1.0)
             sent[OFFSET] = np.clip(raw[OFFSET] + self._forecast_offset, -1.0, 1.0)
-        self.last_sent = np.clip(np.asarray(sent, dtype=np.float64), -1.0, 1.0)  # as applied
         observation, _, terminated, truncated, info = self.env.step(sent)
         time = self._step + 1 - info["observation_age"]
         self._step += 1

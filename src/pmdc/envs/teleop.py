@@ -67,6 +67,8 @@ TELEOP_SETTLE_STEPS = 40
 # The command packet as the forward link carries it: one float64 vector.
 GAINS = slice(0, 2)  # the gain action in [-1, 1]^2 (GainBounds maps it to Kp, Kd)
 SETPOINT = slice(2, 5)  # m
+#: The action's setpoint offset under ``command="gains+setpoint"`` (after its two gains).
+OFFSET = slice(2, 5)
 VELOCITY = slice(5, 8)  # the operator's velocity at send time, m/s
 SENT = 8  # the local step at which it was sent; -1 for "no packet yet"
 PACKET_SIZE = 9

@@ -52,12 +52,9 @@ import torch
 
 from pmdc.correction import PredictiveDelayCorrection, PredictivePD
 from pmdc.delays import parse_delay
-from pmdc.envs.teleop import SENT, local_site_of
+from pmdc.envs.teleop import GAINS, OFFSET, SENT, local_site_of
 from pmdc.experiments.evaluation import Evaluation, evaluate
 from pmdc.experiments.runs import TrainedRun
-
-#: The action's gain pair; under ``command="gains+setpoint"`` the offset follows.
-GAINS, OFFSET = slice(0, 2), slice(2, 5)
 
 #: A component this close to a bound of ``[-1, 1]`` counts as saturated.
 SATURATION_MARGIN = 0.05
@@ -142,7 +139,7 @@ class _ActionLog(gym.Wrapper[Any, Any, Any, Any]):
 
     The actions are clipped as the local site clips them; ``sent`` holds what the local site
     got (under PMDC's ``setpoint_frame="forecast"`` the offset plus the forecast's, else the
-    action). The channel goes on stepping after
+    clipped action). The channel goes on stepping after
     the environment's episode ends, until the last observation arrives; those steps run no
     environment step and are not logged. (The wrapper hides a PMDC view's ``learn`` from
     :func:`evaluate`: :meth:`TrainedRun.make_env` has already frozen the ensemble.)
