@@ -6,7 +6,7 @@ distance from the predicted operator, when the packet lands). For a finished ``p
 ensemble) with the predictive PD (:class:`pmdc.correction.PredictivePD`: the ensemble's
 forecast of the operator as the setpoint, no lead) at each of a few fixed gain pairs, on the
 run's own held-out evaluation episodes, and prints per pair the credited tracking error (minus
-the credited reward) beside the true one (the evaluation's, at the environment), both averaged
+the credited reward) beside the true one (at the environment), both averaged
 over the same environment steps: the credit of agent step ``t`` is that of the state after
 environment step ``t + alpha``, so the steps compared are ``alpha`` to the operator episode's
 end (the first ``alpha`` steps, before any sent packet lands, and the settling steps left out).
@@ -29,38 +29,37 @@ from scipy.stats import spearmanr
 from pmdc.correction import PredictiveDelayCorrection, PredictivePD
 from pmdc.delays import parse_delay
 from pmdc.envs.pd import GainBounds
-from pmdc.experiments.evaluation import evaluate, evaluation_seed
+from pmdc.experiments.evaluation import evaluation_seed
 from pmdc.experiments.runs import load_run
 
 DEFAULT_GAINS = ("5,3.75", "10,2.5", "20,2.5", "40,0", "60,0")
 
 
-def credited_errors(env: PredictiveDelayCorrection, policy: PredictivePD, seed: int) -> np.ndarray:
-    """Minus the credited reward (m) of each agent step of one episode that runs the system."""
-    credited = []
-    observation, _ = env.reset(seed=seed)
-    done = False
-    while not done:
-        observation, reward, terminated, truncated, info = env.step(policy(observation))
-        done = terminated or truncated
-        if "environment_info" in info:  # the channel steps on, with no system step, at the end
-            credited.append(-float(reward))
-    return np.asarray(credited)
-
-
 def aligned_errors(
     env: PredictiveDelayCorrection, policy: PredictivePD, episodes: int, seed: int
 ) -> tuple[float, float]:
-    """The credited and the true tracking error (m), over the same environment steps."""
-    evaluation = evaluate(env, policy, episodes, seed)
-    assert evaluation.settling is not None  # the teleop layout's evaluation records it
+    """The credited and the true tracking error (m), over the same environment steps.
+
+    One rollout per evaluation episode (the frozen ensemble makes it the evaluation's): each
+    step that runs the system gives its credit and its true error; step ``t``'s credit is the
+    state's after step ``t + alpha``.
+    """
     alpha, credited, true = env.alpha, [], []
     for episode in range(episodes):
-        end = int((~evaluation.settling[episode]).sum())  # the operator's episode's steps
-        errors = credited_errors(env, policy, evaluation_seed(seed, episode))
-        credited.append(errors[: end - alpha])  # step t credits the state after t + alpha
-        true.append(-evaluation.rewards[episode, alpha:end])
-    return float(np.concatenate(credited).mean()), float(np.concatenate(true).mean())
+        observation, _ = env.reset(seed=evaluation_seed(seed, episode))
+        rewards, errors, settling, done = [], [], [], False
+        while not done:
+            observation, reward, terminated, truncated, info = env.step(policy(observation))
+            done = terminated or truncated
+            system = info.get("environment_info")
+            if system is not None:  # the channel steps on, with no system step, at the end
+                rewards.append(-float(reward))
+                errors.append(system["tracking_error"])
+                settling.append(system["settling"])
+        end = len(settling) - sum(settling)  # the operator's episode's steps come first
+        credited += rewards[: end - alpha]
+        true += errors[alpha:end]
+    return float(np.mean(credited)), float(np.mean(true))
 
 
 def main() -> None:
