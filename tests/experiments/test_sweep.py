@@ -367,17 +367,29 @@ def test_every_run_records_its_cpu_and_the_report_names_them(finished_sweep: Pat
 
 
 def test_a_resumed_sweep_finishes_the_cells_it_had_begun_first() -> None:
-    jobs = GRIDS["teleop"].jobs()
+    jobs, pd_rows = GRIDS["teleop"].jobs(), GRIDS["teleop"].pd_rows
     done = {
         *(f"sac/teleop-90-130/seed-{seed}" for seed in range(4)),
         "asac/teleop-90-130/seed-0",
         *(job.name for job in jobs if job.steps is None and job.name.endswith("seed-0")),
     }
     pending = [job for job in jobs if job.name not in done]
-    packs = pack_jobs(in_grid_order(pending, jobs), workers=2, seeds_per_process=1)
-    assert [pack[0].name for pack in packs[:6]] == [
+    order = [pack[0].name for pack in pack_jobs(in_grid_order(pending, jobs), 2, 1)]
+    rows = [f"{row}/teleop-90-130/seed-{seed}" for seed in range(1, 5) for row, _ in pd_rows]
+    assert order[: len(rows)] == rows  # the column's classical rows of the other seeds first
+    assert order[len(rows) : len(rows) + 6] == [
         "sac/teleop-90-130/seed-4",
         *(f"asac/teleop-90-130/seed-{seed}" for seed in range(1, 5)),
         "pmdc/teleop-90-130/seed-0",
     ]
-    assert packs[-1][0].name == "pd-forecast/teleop-wifi/seed-4"
+
+
+def test_a_column_runs_every_seed_of_its_classical_rows_before_its_learned_cells() -> None:
+    grid = GRIDS["teleop"]
+    order = [job.name for job in in_grid_order(grid.jobs(), grid.jobs())]
+    for delay in grid.delays:
+        column = [index for index, name in enumerate(order) if f"/{delay}/" in name]
+        rows = [order[i] for i in column[: len(grid.pd_rows) * grid.seeds]]
+        assert {name.split("/")[0] for name in rows} == {row for row, _ in grid.pd_rows}
+        assert {name.split("/")[2] for name in rows} == {f"seed-{s}" for s in range(grid.seeds)}
+        assert column == list(range(column[0], column[-1] + 1))  # a column is contiguous

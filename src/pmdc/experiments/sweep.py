@@ -187,15 +187,26 @@ def pack_jobs(
 
 
 def in_grid_order(pending: Sequence[Job], jobs: Sequence[Job]) -> list[Job]:
-    """``pending``, some of ``jobs``, in the order :func:`pack_jobs` gives all of ``jobs``.
+    """``pending``, some of ``jobs``, in the order the sweep runs them: column by column.
 
     A learned cell's seeds come where its first seed is, finished or not, so that a sweep
-    resumed finishes the cells it had begun before it begins others.
+    resumed finishes the cells it had begun before it begins others. A classical row, of any
+    seed, comes just before the first learned cell at its delay: the rows are cheap, and every
+    comparison of a column's cells needs all of its seeds' rows.
     """
     first: dict[str, int] = {}
+    column: dict[str, int] = {}
     for index, job in enumerate(jobs):
         first.setdefault(_pack_key(job), index)
-    return sorted(pending, key=lambda job: first[_pack_key(job)])  # stable: seeds keep order
+        if isinstance(job.config, RunConfig):
+            column.setdefault(job.config.delay, index)
+
+    def position(job: Job) -> tuple[int, int]:
+        if isinstance(job.config, RunConfig):
+            return first[_pack_key(job)], 1
+        return column.get(job.config.delay, first[_pack_key(job)]), 0
+
+    return sorted(pending, key=position)  # stable: seeds keep their order
 
 
 def _pack_key(job: Job) -> str:

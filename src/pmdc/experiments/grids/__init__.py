@@ -228,9 +228,9 @@ class Grid:
     def jobs(self, seeds: int | None = None) -> list[Job]:
         """Every run of the grid, seed by seed, so that an interrupted sweep has whole seeds.
 
-        Within a seed the classical rows come first, then the learned cells delay by delay, so
-        that a sweep run in order completes whole columns of its table (every learned method at
-        one delay) first.
+        Within a seed the classical rows come first, then the learned cells delay by delay. A
+        sweep runs them column by column (:func:`pmdc.experiments.sweep.in_grid_order`): a
+        delay's classical rows of every seed, then its learned cells.
         """
         if seeds is not None:
             check_integer("seeds", seeds, minimum=1, maximum=MAX_SEEDS)
