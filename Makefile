@@ -25,15 +25,15 @@ demo: install
 # A grid runs in the background, across sessions if need be:
 #   .venv/bin/pmdc reproduce --grid paper --out runs/paper --workers 2 --no-report
 # `make results` copies its record and finished runs' small files (no checkpoints, TensorBoard
-# files or saved networks) into results/paper and reports them there, then copies the report's tables into the README's results section.
+# files or saved networks) into results/paper and reports them there, then copies the report's
+# tables into the README's blocks of that grid (<!-- pmdc:paper/NAME -->).
 # `make results SWEEP=teleop` (or teleop-expert, teleop-paper-io) publishes runs/teleop the same
-# way into results/teleop, whose REPORT.md the README links to (its tables are not copied: the
-# README's blocks are the paper grid's).
+# way into results/teleop, and updates the README's pmdc:teleop/NAME blocks, if it has any.
 SWEEP ?= paper
 results: install
 	test -f runs/$(SWEEP)/sweep.json || { echo "make results: no sweep in runs/$(SWEEP)" >&2; exit 1; }
 	$(BIN)/pmdc publish runs/$(SWEEP) results/$(SWEEP)
-	$(BIN)/pmdc report results/$(SWEEP) $(if $(filter paper,$(SWEEP)),--update README.md)
+	$(BIN)/pmdc report results/$(SWEEP) $(if $(shell grep -l '^<!-- pmdc:$(SWEEP)/' README.md),--update README.md)
 
 # A new machine has no runs/: `make restore SWEEP=teleop` copies results/teleop's finished runs
 # back into runs/teleop, and the same `pmdc reproduce` command trains only the rest.

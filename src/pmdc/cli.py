@@ -22,7 +22,7 @@ from pmdc.experiments.baseline import (
     run_episodes,
     tune_fixed_gains,
 )
-from pmdc.experiments.blocks import blocks, copy_blocks
+from pmdc.experiments.blocks import blocks, blocks_of, copy_blocks, unqualified
 from pmdc.experiments.grids import GRIDS, Grid, load_grid
 from pmdc.experiments.lockstep import SeedFailures
 from pmdc.experiments.progress import describe as describe_progress
@@ -31,7 +31,7 @@ from pmdc.experiments.report import BLOCKS as REPORT_BLOCKS
 from pmdc.experiments.report import write_report
 from pmdc.experiments.rundir import CHECKPOINT, atomic_write_text
 from pmdc.experiments.runs import load_run
-from pmdc.experiments.sweep import BACKENDS, ERROR_FILE, Outcome, run_sweep
+from pmdc.experiments.sweep import BACKENDS, ERROR_FILE, Outcome, load_sweep, run_sweep
 from pmdc.experiments.train import RunConfig, train, train_seeds
 from pmdc.experiments.video import check_video_path, record_episode
 from pmdc.learning.dynamics import EnsembleDivergence
@@ -309,7 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         default=None,
         help="then copy the report's tables into FILE's blocks of the same names, marked "
-        f"<!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (names: {', '.join(REPORT_BLOCKS)})",
+        f"<!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (names: {', '.join(REPORT_BLOCKS)}); "
+        "a block marked pmdc:GRID/NAME is updated only by the report of the grid named GRID",
     )
 
     progress = commands.add_parser(
@@ -507,15 +508,19 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    sweep = None
     if args.update is not None:
-        _update_target(args.update)
+        sweep = load_sweep(args.directory)[0].name
+        _update_target(args.update, sweep)
     report = write_report(args.directory)
     print(report)
     if args.update is not None:
-        text = _update_target(args.update)  # again: it may have been edited meanwhile
+        text = _update_target(args.update, sweep)  # again: it may have been edited meanwhile
         target = Path(args.update).resolve()  # a symbolic link stays one: its target is written
-        atomic_write_text(target, copy_blocks(_read(report), text, str(report), args.update))
-        print(f"updated {', '.join(blocks(text, args.update))} in {args.update}")
+        updated = copy_blocks(_read(report), text, str(report), args.update, sweep)
+        atomic_write_text(target, updated)
+        names = blocks_of(list(blocks(text, args.update)), sweep)
+        print(f"updated {', '.join(names)} in {args.update}")
     return 0
 
 
@@ -543,19 +548,23 @@ def _read(path: Path) -> str:
         return file.read()
 
 
-def _update_target(path: str) -> str:
-    """The text of the ``--update`` file, refused unless its blocks are all the report's."""
+def _update_target(path: str, sweep: str | None) -> str:
+    """The text of the ``--update`` file, refused unless its blocks are all the report's.
+
+    Some must be for the report of the grid named ``sweep`` (:func:`blocks_of`).
+    """
     if not Path(path).is_file():
         raise ValueError(f"--update {path}: not a file")
     text = _read(Path(path))
-    names = blocks(text, path)
+    names = list(blocks(text, path))
     allowed = ", ".join(REPORT_BLOCKS)
-    if not names:
+    if not blocks_of(names, sweep):
         raise ValueError(
-            f"--update {path}: the file has no block to update; mark one as "
-            f"<!-- pmdc:NAME --> ... <!-- /pmdc:NAME -->, NAME one of {allowed}"
+            f"--update {path}: the file has no block to update from grid {sweep!r}'s report; "
+            f"mark one as <!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (or {sweep}/NAME), NAME one "
+            f"of {allowed}" + (f"; its blocks are: {', '.join(names)}" if names else "")
         )
-    unknown = [name for name in names if name not in REPORT_BLOCKS]
+    unknown = [name for name in names if unqualified(name) not in REPORT_BLOCKS]
     if unknown:
         raise ValueError(
             f"--update {path}: block(s) {', '.join(unknown)} are not among the report's: {allowed}"

@@ -131,7 +131,10 @@ def test_report_update_refuses_a_block_the_report_lacks_before_writing(
     assert err.endswith(", ".join(BLOCKS) + "\n") and "table-ii-policy" in err
     readme.write_text("no blocks here\n")
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
-    assert "the file has no block to update" in capsys.readouterr().err
+    assert "the file has no block to update from grid 'quick'" in capsys.readouterr().err
+    readme.write_text("<!-- pmdc:paper/summary -->\n<!-- /pmdc:paper/summary -->\n")
+    assert main(["report", str(sweep), "--update", str(readme)]) == 2
+    assert capsys.readouterr().err.endswith("; its blocks are: paper/summary\n")
     assert main(["report", str(sweep), "--update", str(tmp_path)]) == 2
     assert f"--update {tmp_path}: not a file" in capsys.readouterr().err
     assert not (sweep / "REPORT.md").exists()
@@ -364,6 +367,21 @@ def test_every_run_records_its_cpu_and_the_report_names_them(finished_sweep: Pat
     assert {summary["cpu"] for summary in summaries} == {cpu_model()}
     report = write_report(finished_sweep).read_text()
     assert f"Finished runs made on: {cpu_model()} ({len(summaries)})." in report
+
+
+def test_a_report_of_runs_that_did_not_record_their_cpu_does_not_claim_this_one(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    sweep = tmp_path / "sweep"
+    shutil.copytree(finished_sweep, sweep, ignore=shutil.ignore_patterns("*.png", "*.pt"))
+    paths = list(sweep.rglob("summary.json"))
+    for path in paths:
+        summary = json.loads(path.read_text())
+        del summary["cpu"]
+        path.write_text(json.dumps(summary))
+    report = write_report(sweep).read_text()
+    assert f"Report written on: {cpu_model()}, " in report
+    assert f"Finished runs made on: not recorded ({len(paths)}, runs older than" in report
 
 
 def test_a_resumed_sweep_finishes_the_cells_it_had_begun_first() -> None:

@@ -264,8 +264,6 @@ def _machine(finished: list[Run]) -> str:
     )
     made = Counter(run.summary.get("cpu") for run in finished)
     unrecorded = made.pop(None, 0)
-    if not made:
-        return f"Machine: {here}."
     places = [f"{cpu} ({count})" for cpu, count in made.most_common()]
     if unrecorded:
         places.append(f"not recorded ({unrecorded}, runs older than the record)")
