@@ -560,9 +560,10 @@ def _update_target(path: str, sweep: str | None) -> str:
     allowed = ", ".join(REPORT_BLOCKS)
     if not blocks_of(names, sweep):
         raise ValueError(
-            f"--update {path}: the file has no block to update from grid {sweep!r}'s report; "
-            f"mark one as <!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (or {sweep}/NAME), NAME one "
-            f"of {allowed}" + (f"; its blocks are: {', '.join(names)}" if names else "")
+            f"--update {path}: the file has no block to update from the report of grid "
+            f"{sweep!r}; mark one as <!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (or "
+            f"{sweep}/NAME), NAME one of {allowed}"
+            + (f"; its blocks are: {', '.join(names)}" if names else "")
         )
     unknown = [name for name in names if unqualified(name) not in REPORT_BLOCKS]
     if unknown:

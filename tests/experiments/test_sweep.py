@@ -131,7 +131,9 @@ def test_report_update_refuses_a_block_the_report_lacks_before_writing(
     assert err.endswith(", ".join(BLOCKS) + "\n") and "table-ii-policy" in err
     readme.write_text("no blocks here\n")
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
-    assert "the file has no block to update from grid 'quick'" in capsys.readouterr().err
+    assert (
+        "the file has no block to update from the report of grid 'quick'" in capsys.readouterr().err
+    )
     readme.write_text("<!-- pmdc:paper/summary -->\n<!-- /pmdc:paper/summary -->\n")
     assert main(["report", str(sweep), "--update", str(readme)]) == 2
     assert capsys.readouterr().err.endswith("; its blocks are: paper/summary\n")

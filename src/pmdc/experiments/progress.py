@@ -33,7 +33,7 @@ from pmdc.experiments.rundir import (
     read_json,
     read_metrics,
 )
-from pmdc.experiments.sweep import SWEEP_FILE, load_sweep
+from pmdc.experiments.sweep import load_sweep
 from pmdc.validation import check_integer
 
 
@@ -78,11 +78,6 @@ def sweep_progress(out: str | os.PathLike[str]) -> list[CellProgress]:
         ValueError: if ``out`` is not a sweep directory.
     """
     out = checked_directory("directory", out)
-    if not (out / SWEEP_FILE).is_file():
-        raise ValueError(
-            f"directory {str(out)!r} is not a sweep directory (no {SWEEP_FILE}); "
-            "`pmdc reproduce` makes one"
-        )
     grid, seeds = load_sweep(out)
     cells: dict[tuple[str, str], list[Job]] = defaultdict(list)
     for job in extended(grid, grid.jobs(seeds), out):  # the steps the sweep will train them to

@@ -278,9 +278,15 @@ def load_sweep(out: str | os.PathLike[str]) -> tuple[Grid, int]:
     """The grid and number of seeds recorded in a sweep directory.
 
     Raises:
-        ValueError: if its ``sweep.json`` is not a sweep record of a known grid's fields.
+        ValueError: if ``out`` has no ``sweep.json``, or one that is not a sweep record of a known
+            grid's fields.
     """
     record = Path(out) / SWEEP_FILE
+    if not record.is_file():
+        raise ValueError(
+            f"directory {str(out)!r} is not a sweep directory (no {SWEEP_FILE}); "
+            "`pmdc reproduce` makes one"
+        )
     saved = _read_record(record)
     return Grid.from_dict(saved["grid"], repr(str(record))), int(saved["seeds"])
 

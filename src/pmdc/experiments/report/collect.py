@@ -116,11 +116,6 @@ def collect(directory: str | os.PathLike[str]) -> tuple[Grid, int, list[Run]]:
         ValueError: if ``directory`` is not a sweep directory.
     """
     directory = Path(directory)
-    if not (directory / "sweep.json").is_file():
-        raise ValueError(
-            f"directory {str(directory)!r} is not a sweep directory (no sweep.json); "
-            "`pmdc reproduce` makes one"
-        )
     grid, seeds = load_sweep(directory)
     period = grid.system().control_period_ms
     alphas = {delay: grid.spec(delay).action_steps(period) for delay in grid.columns}
