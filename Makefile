@@ -28,7 +28,8 @@ demo: install
 # files or saved networks) into results/paper and reports them there, then copies the report's
 # tables into the README's blocks of that grid (<!-- pmdc:paper/NAME -->).
 # `make results SWEEP=teleop` (or teleop-expert, teleop-paper-io) publishes runs/teleop the same
-# way into results/teleop, and updates the README's pmdc:teleop/NAME blocks, if it has any.
+# way into results/teleop, and updates the README's pmdc:teleop/NAME blocks, if it has any (a
+# block names its grid, which for the shipped grids is also their runs/ directory's name).
 SWEEP ?= paper
 results: install
 	test -f runs/$(SWEEP)/sweep.json || { echo "make results: no sweep in runs/$(SWEEP)" >&2; exit 1; }

@@ -94,9 +94,15 @@ def test_reproduce_and_report_refuse_bad_input_in_one_line(
 ) -> None:
     assert main(["report", str(tmp_path)]) == 2
     assert "is not a sweep directory (no sweep.json)" in capsys.readouterr().err
-    (tmp_path / "sweep.json").write_text('{"grid": {}}')
-    assert main(["report", str(tmp_path)]) == 2
-    assert "sweep.json' is not a sweep record" in capsys.readouterr().err
+    for record in ('{"grid": {}}', '{"grid": {}, "seeds": true}', '{"grid": {}, "seeds": 0}'):
+        (tmp_path / "sweep.json").write_text(record)
+        assert main(["report", str(tmp_path)]) == 2
+        assert "sweep.json' is not a sweep record" in capsys.readouterr().err
+    for grid in ('{"overrides": []}', '{"overrides": {"sac": 5}}'):
+        (tmp_path / "sweep.json").write_text(f'{{"grid": {grid}, "seeds": 1}}')
+        assert main(["report", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "sweep.json' holds a damaged grid: " in err
     (tmp_path / "sweep.json").unlink()
     argv = ["reproduce", "--grid", "quick", "--out", str(tmp_path / "sweep")]
     assert main([*argv, "--steps", "0"]) == 2

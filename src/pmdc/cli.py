@@ -562,7 +562,7 @@ def _update_target(path: str, sweep: str | None) -> str:
         raise ValueError(
             f"--update {path}: the file has no block to update from the report of grid "
             f"{sweep!r}; mark one as <!-- pmdc:NAME --> ... <!-- /pmdc:NAME --> (or "
-            f"{sweep}/NAME), NAME one of {allowed}"
+            f"pmdc:{sweep}/NAME), NAME one of {allowed}"
             + (f"; its blocks are: {', '.join(names)}" if names else "")
         )
     unknown = [name for name in names if unqualified(name) not in REPORT_BLOCKS]

@@ -116,6 +116,16 @@ def test_report_update_copies_the_tables_into_a_readme(
     assert "stale" not in text and "\nprose\n" in text and text.endswith("-->\nend\n")
     table = report.split("<!-- pmdc:table-ii -->")[1].split("<!-- /pmdc:table-ii -->")[0]
     assert "| PMDC (SBSP) | -0.0" in table and table in text
+    # Blocks naming a grid: this grid's (quick) are updated, another grid's are left alone.
+    readme.write_text(
+        "<!-- pmdc:quick/table-ii -->\n<!-- /pmdc:quick/table-ii -->\n"
+        "<!-- pmdc:paper/table-ii -->\npaper's\n<!-- /pmdc:paper/table-ii -->\n"
+    )
+    assert main(["report", str(finished_sweep), "--update", str(readme)]) == 0
+    assert readme.read_text() == (
+        f"<!-- pmdc:quick/table-ii -->{table}<!-- /pmdc:quick/table-ii -->\n"
+        "<!-- pmdc:paper/table-ii -->\npaper's\n<!-- /pmdc:paper/table-ii -->\n"
+    )
 
 
 def test_report_update_refuses_a_block_the_report_lacks_before_writing(
@@ -413,3 +423,9 @@ def test_a_column_runs_every_seed_of_its_classical_rows_before_its_learned_cells
         assert {name.split("/")[0] for name in rows} == {row for row, _ in grid.pd_rows}
         assert {name.split("/")[2] for name in rows} == {f"seed-{s}" for s in range(grid.seeds)}
         assert column == list(range(column[0], column[-1] + 1))  # a column is contiguous
+
+
+def test_the_report_of_a_sweep_with_no_finished_run_says_so(tmp_path: Path) -> None:
+    prepare(tiny(), tmp_path)
+    report = write_report(tmp_path).read_text()
+    assert f"Report written on: {cpu_model()}, " in report and "No run has finished yet." in report

@@ -18,7 +18,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-_MARKER = re.compile(r"<!-- (/?)pmdc:((?:[a-z0-9_-]+/)?[a-z0-9-]+) -->")
+_MARKER = re.compile(r"<!-- (/?)pmdc:((?:[A-Za-z0-9._-]+/)?[a-z0-9-]+) -->")
 _NEAR_MISS = re.compile(r"\s*<!--\s*/?\s*pmdc:", re.IGNORECASE)  # a line meant as a marker
 
 

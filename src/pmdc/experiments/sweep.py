@@ -199,14 +199,19 @@ def in_grid_order(pending: Sequence[Job], jobs: Sequence[Job]) -> list[Job]:
     for index, job in enumerate(jobs):
         first.setdefault(_pack_key(job), index)
         if isinstance(job.config, RunConfig):
-            column.setdefault(job.config.delay, index)
+            column.setdefault(_delay_of(job), index)
 
     def position(job: Job) -> tuple[int, int]:
         if isinstance(job.config, RunConfig):
             return first[_pack_key(job)], 1
-        return column.get(job.config.delay, first[_pack_key(job)]), 0
+        return column.get(_delay_of(job), first[_pack_key(job)]), 0
 
     return sorted(pending, key=position)  # stable: seeds keep their order
+
+
+def _delay_of(job: Job) -> str:
+    """The grid's name for the delay of a job (``METHOD/DELAY/seed-S``)."""
+    return job.name.split("/")[1]
 
 
 def _pack_key(job: Job) -> str:
@@ -265,12 +270,15 @@ def check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
 def _read_record(record: Path) -> dict[str, Any]:
     """A sweep's ``sweep.json``, or a ``ValueError`` naming it if it is not one."""
     saved = read_json(record)
+    if not isinstance(saved, dict):
+        saved = {}
+    seeds = saved.get("seeds")
     if not (
-        isinstance(saved, dict)
-        and isinstance(saved.get("grid"), dict)
-        and isinstance(saved.get("seeds"), int)
+        isinstance(saved.get("grid"), dict)
+        and type(seeds) is int  # not a bool
+        and seeds >= 1
     ):
-        raise ValueError(f"{str(record)!r} is not a sweep record (a grid and its seeds)")
+        raise ValueError(f"{str(record)!r} is not a sweep record (a grid and its seeds, >= 1)")
     return saved
 
 
@@ -288,7 +296,11 @@ def load_sweep(out: str | os.PathLike[str]) -> tuple[Grid, int]:
             "`pmdc reproduce` makes one"
         )
     saved = _read_record(record)
-    return Grid.from_dict(saved["grid"], repr(str(record))), int(saved["seeds"])
+    try:
+        grid = Grid.from_dict(saved["grid"], repr(str(record)))
+    except (AttributeError, TypeError) as error:  # a field of the wrong shape
+        raise ValueError(f"{str(record)!r} holds a damaged grid: {error}") from None
+    return grid, int(saved["seeds"])
 
 
 def run_sweep(

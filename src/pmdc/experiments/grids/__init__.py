@@ -226,7 +226,7 @@ class Grid:
         )
 
     def jobs(self, seeds: int | None = None) -> list[Job]:
-        """Every run of the grid, seed by seed, so that an interrupted sweep has whole seeds.
+        """Every run of the grid, seed by seed.
 
         Within a seed the classical rows come first, then the learned cells delay by delay. A
         sweep runs them column by column (:func:`pmdc.experiments.sweep.in_grid_order`): a

@@ -262,6 +262,8 @@ def _machine(finished: list[Run]) -> str:
         f"{cpu_model()}, {os.cpu_count()} logical CPUs, {platform.system()}, "
         f"Python {platform.python_version()}"
     )
+    if not finished:
+        return f"Report written on: {here}. No run has finished yet."
     made = Counter(run.summary.get("cpu") for run in finished)
     unrecorded = made.pop(None, 0)
     places = [f"{cpu} ({count})" for cpu, count in made.most_common()]
