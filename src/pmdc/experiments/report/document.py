@@ -170,7 +170,8 @@ def _setpoint_lines(grid: Grid, cells: Cells) -> list[str]:
         "Where the tracking error comes from: the setpoint the remote held against the "
         "operator's position at the same moment (what the setpoint gets wrong: for hold the "
         "lag, for a predicted or offset setpoint its error) / the remote against that setpoint "
-        "(what the PD leaves of following it), mm over the operator's episode, means over the "
+        "(the lag floor: what the PD leaves of following it), mm over the operator's episode, "
+        "means over the "
         "cell's runs. The tracking error is at most their sum; when the first is most of it, "
         "the gains cannot matter much:",
         "",
