@@ -381,6 +381,20 @@ def test_every_run_records_its_cpu_and_the_report_names_them(finished_sweep: Pat
     assert f"Finished runs made on: {cpu_model()} ({len(summaries)})." in report
 
 
+def test_the_cpu_recorded_names_its_kind_and_pytorchs_kernels() -> None:
+    cpu = cpu_model()
+    assert cpu.endswith(f"PyTorch {torch.backends.cpu.get_cpu_capability()})")
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():  # the first processor's name, then its family, model and stepping
+        first = cpuinfo.read_text().split("\n\n")[0]
+        fields = dict(line.split(":", 1) for line in first.splitlines() if ":" in line)
+        fields = {key.strip(): value.strip() for key, value in fields.items()}
+        assert cpu.startswith(fields.get("model name", ""))
+        for key in ("cpu family", "model", "stepping"):
+            if key in fields:
+                assert f"{key.split()[-1]} {fields[key]}" in cpu
+
+
 def test_a_report_of_runs_that_did_not_record_their_cpu_does_not_claim_this_one(
     finished_sweep: Path, tmp_path: Path
 ) -> None:

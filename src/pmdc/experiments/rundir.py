@@ -30,17 +30,33 @@ LOCK = ".lock"
 
 
 def cpu_model() -> str:
-    """This machine's CPU, as ``/proc/cpuinfo`` names it (else what :mod:`platform` says).
+    """This machine's CPU: its name, family, model and stepping, and PyTorch's kernels on it.
 
     Every run's ``summary.json`` records it (``cpu``): PyTorch's arithmetic, and so a run's
-    numbers past the first network update, differ from one kind of CPU to another.
+    numbers past the first network update, differ from one kind of CPU to another. A virtual
+    machine's name alone can hide the kind (two CPUs named "AMD EPYC" rounded a rerun's
+    networks differently), so the identifiers ``/proc/cpuinfo`` gives and the vector
+    instructions PyTorch's kernels use follow it: ``AMD EPYC (family 25, model 17, stepping 1;
+    PyTorch AVX512)``. Without ``/proc/cpuinfo``, what :mod:`platform` says.
     """
+    import torch
+
+    fields: dict[str, str] = {}
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.is_file():
         for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
+            key, _, value = line.partition(":")
+            if not key.strip():  # the first processor's block ends at its blank line
+                break
+            fields.setdefault(key.strip(), value.strip())
+    name = fields.get("model name") or platform.processor() or platform.machine()
+    kind = [f"{key.split()[-1]} {fields[key]}" for key in _CPU_KIND if fields.get(key)]
+    kernels = f"PyTorch {torch.backends.cpu.get_cpu_capability()}"
+    return f"{name} ({', '.join(kind)}; {kernels})" if kind else f"{name} ({kernels})"
+
+
+#: The ``/proc/cpuinfo`` fields that tell one kind of CPU from another under one name.
+_CPU_KIND = ("cpu family", "model", "stepping")
 
 
 @contextmanager
