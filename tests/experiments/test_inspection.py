@@ -19,11 +19,14 @@ POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 
 def teleop_run(out: Path, command: str, method: str = "sac", frame: str = "local") -> Path:
-    # PMDC behind a playout buffer, its ensemble trained within the run's few steps.
-    buffered = [
-        "env.controller=buffer", "pmdc.dynamics.learning_starts=50", f"pmdc.setpoint_frame={frame}"
-    ]  # fmt: skip
-    buffered = buffered if method == "pmdc" else []
+    # PMDC behind a playout buffer, its ensemble trained within the run's few steps; BPQL too.
+    buffered = {
+        "pmdc": [
+            "env.controller=buffer", "pmdc.dynamics.learning_starts=50",
+            f"pmdc.setpoint_frame={frame}",
+        ],
+        "bpql": ["env.controller=buffer"],
+    }.get(method, [])  # fmt: skip
     config = RunConfig(
         method=method, env_id=POINT_MASS, preset="quick", delay="none", steps=200,
         eval_episodes=2,
@@ -56,6 +59,21 @@ def test_the_policy_row_is_the_runs_own_evaluation(setpoint_run: Path) -> None:
     critic = inside.critic
     assert critic.implied_return < 0 and np.isfinite(critic.mean_q)
     assert 0 <= critic.saturated <= 1 and critic.entropy_coefficient == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("method", ["bpql", "conservative-bpql"])
+def test_a_hindsight_critics_run_is_looked_inside_through_its_own_critic(
+    tmp_path: Path, method: str
+) -> None:
+    # BPQL's critic reads the true state the channel revealed later, not the actor's view.
+    run = pmdc.load_run(teleop_run(tmp_path / method, "gains+setpoint", method))
+    inside = look_inside(run)
+    summary = read_json(tmp_path / method / SUMMARY)
+    assert set(inside.ablations) == {"policy", "no offset", "constant gains", "constant action"}
+    policy = inside.ablations["policy"].tracking_error
+    assert policy == pytest.approx(1000 * summary["eval_tracking_error"], abs=0)
+    assert inside.offset is not None
+    assert inside.critic.implied_return < 0 and np.isfinite(inside.critic.mean_q)
 
 
 def test_a_gains_run_has_no_offset_to_look_at(tmp_path: Path) -> None:
