@@ -8,10 +8,13 @@ finished run). The table printed last gives, per run, the deterministic evaluati
 error against the operator (mm, the run's own 10 evaluation episodes), the spread of the
 actions of seed 0's policy over a held-out episode (the largest standard deviation of an action
 component: near 0 for a policy that ignores what it sees), its entropy coefficient, and its
-critics' mean value on its replay against the return its rewards imply.
+critics' mean value on its replay against the return its rewards imply. A cell
+``method:controller:packets`` gives the method's view the packets in flight instead of its
+actions (``run.action_history=packets``, A-SAC, BPQL and the conservative agent), into
+``OUT/<method>-<controller>-packets-<steps>``.
 
     python benchmarks/teleop_point_mass_learners.py --out runs/teleop-point-mass \
-        [--steps 5000 30000] [--cells sac:hold sac:buffer bpql:buffer ...]
+        [--steps 5000 30000] [--cells sac:hold sac:buffer bpql:buffer asac:buffer:packets ...]
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ CELLS = (
 )
 
 
-def config(method: str, controller: str, steps: int) -> RunConfig:
+def config(method: str, controller: str, steps: int, history: str = "actions") -> RunConfig:
     return RunConfig(
         method=method,
         env_id="pmdc/LocalRemotePointMass-v0",
@@ -56,6 +59,7 @@ def config(method: str, controller: str, steps: int) -> RunConfig:
             "env.observation=scene",
             "env.operator=human",
             "run.delay=teleop-90-130",
+            f"run.action_history={history}",
         ]
     )
 
@@ -90,17 +94,17 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|",
     ]
     for cell in args.cells:
-        method, controller = cell.split(":")
+        method, controller, *history = cell.split(":")
         for steps in args.steps:
-            base = config(method, controller, steps)
-            folder = args.out / f"{method}-{controller}-{steps}"
+            base = config(method, controller, steps, *history)
+            folder = args.out / "-".join([method, controller, *history, str(steps)])
             outs = [folder / f"seed-{seed}" for seed in SEEDS]
             configs = [dataclasses.replace(base, seed=seed) for seed in SEEDS]
             summaries = train_seeds(configs, outs, resume=True, progress=False)
             errors = [1000 * summary["eval_tracking_error"] for summary in summaries]
             spread, alpha, q, implied = inspect(outs[0])
             lines.append(
-                f"| {method} | {controller} | {steps} | "
+                f"| {method} | {':'.join([controller, *history])} | {steps} | "
                 + ", ".join(f"{error:.1f}" for error in errors)
                 + f" | {np.mean(errors):.1f} | {spread:.2f} | {alpha:.3f} | "
                 f"{q:+.1f} / {implied:+.1f} |"

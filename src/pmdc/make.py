@@ -16,7 +16,7 @@ from pmdc.delays import (
 from pmdc.delays.channel import constant_delay_steps
 from pmdc.delays.hindsight import HindsightTransitions
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
-from pmdc.envs.teleop import CONTROLLERS, LocalSite
+from pmdc.envs.teleop import CONTROLLERS, HISTORIES, LocalSite
 
 #: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight
 #: and the delays (``asac-no-age``: the actions only), ``pmdc`` and ``pmdc-absp`` see the predicted
@@ -38,6 +38,8 @@ METHODS = (
 #: The methods whose predictor or critic needs the action delay constant (the forecast PD's
 #: horizon is tuned behind the playout buffer, where a packet lands a fixed alpha steps later).
 CONSTANT_DELAY_METHODS = ("pmdc", "pmdc-absp", "bpql", "forecast-residual")
+#: The methods whose view holds the actions in flight over the whole round trip (A-SAC's).
+HISTORY_METHODS = ("asac", "asac-no-age", "bpql", "conservative-bpql")
 
 
 def check_method_delay(
@@ -79,6 +81,22 @@ def check_method_delay(
         )
 
 
+def check_action_history(action_history: str, method: str, spec: DelaySpec) -> None:
+    """Refuse an ``action_history`` the method's view or the delay's layout does not have.
+
+    Raises:
+        ValueError: naming the setting, its value and what is allowed.
+    """
+    if action_history not in HISTORIES:
+        raise ValueError(f"action_history must be one of {list(HISTORIES)}, got {action_history!r}")
+    if action_history == "packets" and (method not in HISTORY_METHODS or spec.layout != "teleop"):
+        raise ValueError(
+            f"action_history 'packets' is for methods {list(HISTORY_METHODS)} in the teleop "
+            f"layout (their view holds the round trip's commands), got method {method!r} and "
+            f"delay {spec.text!r}"
+        )
+
+
 def make_env(
     env_id: str,
     *,
@@ -87,6 +105,7 @@ def make_env(
     seed: int | None = None,
     pmdc_kwargs: dict[str, Any] | None = None,
     residual_kwargs: dict[str, Any] | None = None,
+    action_history: str = "actions",
     **env_kwargs: Any,
 ) -> gym.Env[Any, Any]:
     """Build ``env_id`` behind the delay channel, seen through ``method``'s view.
@@ -111,6 +130,11 @@ def make_env(
             optionally ``residual_scale`` and ``packets``
             (:class:`~pmdc.correction.residual.ForecastResidual`);
             :mod:`pmdc.experiments.residual` fits and tunes them.
+        action_history: what the view of A-SAC, BPQL and the conservative agent holds of the
+            round trip's commands: ``"actions"`` (the agent's) or, in the teleop layout,
+            ``"packets"`` (the packets sent, their setpoints relative to the hand now:
+            :class:`~pmdc.envs.teleop.PacketHistoryObservation`, a Markov state where the
+            actions alone are not).
         **env_kwargs: passed to ``gymnasium.make``; the delay's ``layout`` is passed as well.
             In the teleop layout, the system's ``controller`` sets the channel's playout buffer
             and the agent acts through :class:`~pmdc.envs.teleop.LocalSite`.
@@ -136,6 +160,7 @@ def make_env(
             f"{'given' if residual_kwargs is not None else 'missing'}"
         )
     spec = parse_delay(delay)
+    check_action_history(action_history, method, spec)
     if method == "forecast-residual" and spec.layout != "teleop":
         raise ValueError(
             f"method 'forecast-residual' needs a teleop delay (the forecast PD sends setpoints), "
@@ -172,6 +197,7 @@ def make_env(
         raise
     if spec.layout == "teleop":
         channel = LocalSite(channel)
+    packets = action_history == "packets"
     env: gym.Env[Any, Any]
     if method == "sac":
         env = channel
@@ -190,11 +216,11 @@ def make_env(
             channel.close()
             raise
     elif method == "asac":
-        env = augmented_view(channel)
+        env = augmented_view(channel, packets)
     elif method == "asac-no-age":
-        env = augmented_view_without_ages(channel)
+        env = augmented_view_without_ages(channel, packets)
     elif method in ("bpql", "conservative-bpql"):
-        env = HindsightTransitions(augmented_view(channel))
+        env = HindsightTransitions(augmented_view(channel, packets))
     else:
         # Imported here so that `import pmdc` (and the point-mass twin) does not load PyTorch.
         from pmdc.correction.wrappers import PredictiveDelayCorrection

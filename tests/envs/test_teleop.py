@@ -246,3 +246,40 @@ def test_make_env_refuses_what_the_teleop_layout_does_not_take() -> None:
         pmdc.make_env(POINT_MASS, delay="teleop-90-130", layout="paper")
     with pytest.raises(ValueError, match="LocalSite needs a system built with layout='teleop'"):
         LocalSite(gym.make(POINT_MASS))
+
+
+@pytest.mark.parametrize("command", ["gains", "gains+setpoint"])
+def test_the_packet_history_holds_each_packet_in_flight_as_the_remote_will_apply_it(
+    command: str,
+) -> None:
+    # An actions-only history leaves out where the hand was as each packet left; this one
+    # gives every packet's setpoint, relative to the hand now, in units of the offset bound.
+    env = pmdc.make_env(
+        POINT_MASS, delay="teleop-90-130", method="asac", action_history="packets", seed=0,
+        command=command, offset_bound=0.2,
+    )  # fmt: skip
+    site = pmdc.envs.teleop.local_site_of(env)
+    assert site is not None
+    length = env.env.length  # under the delay ages
+    observation, _ = env.reset(seed=0)
+    size = observation.size - 5 * length - 2
+    history = observation[size : size + 5 * length].reshape(length, 5)
+    assert np.array_equal(history, np.zeros((length, 5)))  # the no-packet, from the start
+    sent, rng = [], np.random.default_rng(0)
+    for _ in range(length + 5):
+        observation, *_, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
+        sent.append(info["command"])
+    history = observation[size : size + 5 * length].reshape(length, 5)
+    now = np.array(site.position)
+    for entry, packet in zip(history, sent[-length:], strict=True):
+        assert np.allclose(entry[:2], packet[:2])
+        assert np.allclose(now + 0.2 * entry[2:], packet[SETPOINT])
+    assert np.abs(history[:, 2:]).max() > 0  # the hand moved while they were in flight
+
+
+def test_an_action_history_a_view_does_not_have_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"action_history must be one of \['actions', 'packets'\]"):
+        pmdc.make_env(POINT_MASS, delay="teleop-90-130", method="asac", action_history="sent")
+    for method, delay in (("sac", "teleop-90-130"), ("asac", "paper-90-130")):
+        with pytest.raises(ValueError, match="action_history 'packets' is for methods"):
+            pmdc.make_env(POINT_MASS, delay=delay, method=method, action_history="packets")

@@ -105,6 +105,7 @@ def test_a_directory_with_another_run_is_refused(tmp_path: Path) -> None:
         ({"steps": 0}, "steps must be an integer >= 1, got 0"),
         ({"seed": -1}, r"seed must be an integer in \[0, 4294967295\], got -1"),
         ({"preset": "huge"}, "preset must be one of"),
+        ({"action_history": "sent"}, r"action_history must be one of \['actions', 'packets'\]"),
     ],
 )
 def test_bad_configurations_are_refused(overrides: dict, message: str) -> None:
@@ -233,3 +234,43 @@ def test_an_interrupted_run_leaves_a_directory_that_resumes(
     resumed = rows(run)
     assert [int(r["episode"]) for r in resumed] == list(range(len(resumed)))
     assert summary["steps"] >= int(finished[-1]["env_steps"])
+
+
+@pytest.mark.parametrize("method", ["bpql", "conservative-bpql"])
+def test_a_packet_history_run_trains_and_loads_with_its_view(tmp_path: Path, method: str) -> None:
+    buffer = ["env.controller=buffer"] if method == "bpql" else []
+    teleop = ["env.command=gains+setpoint", "run.delay=teleop-90-130"]
+    config = quick(method=method, steps=200).overridden(
+        [*buffer, *teleop, "run.action_history=packets"]
+    )
+    train(config, tmp_path / method, progress=False)
+    run = pmdc.load_run(tmp_path / method)
+    env = run.make_env()
+    assert run.config.action_history == "packets"
+    assert env.observation_space.shape == (run.agent.obs_dim,)
+    assert type(env.env.env).__name__ == "PacketHistoryObservation"  # under ages and hindsight
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"method": "sac"}, "action_history 'packets' is for methods"),
+        ({"delay": "paper-90-130"}, "action_history 'packets' is for methods"),
+    ],
+)
+def test_a_packet_history_the_view_lacks_is_refused_before_any_work(
+    tmp_path: Path, overrides: dict, message: str
+) -> None:
+    config = quick(**{"delay": "teleop-90-130", "action_history": "packets", **overrides})
+    with pytest.raises(ValueError, match=message):
+        train(config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_bpql_in_the_environments_own_process_is_refused(tmp_path: Path) -> None:
+    # That process does not send back the true transitions BPQL's critic learns from.
+    config = quick(method="bpql", parallel_env=True)
+    with pytest.raises(ValueError, match="parallel_env must be False for method 'bpql'"):
+        train(config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()

@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from pmdc.delays.channel import RandomDelay
+from pmdc.envs.teleop import PacketHistoryObservation
 from pmdc.validation import check_integer
 
 
@@ -167,22 +168,29 @@ def channel_of(env: gym.Env[Any, Any]) -> RandomDelay:
     return env
 
 
-def augmented_view(env: gym.Env[Any, Any]) -> DelayAgeObservation:
+def augmented_view(env: gym.Env[Any, Any], packets: bool = False) -> DelayAgeObservation:
     """A-SAC's view: the observation, the last ``max_total_delay`` actions and the delays.
 
     ``env`` is the channel, or what the agent acts through in front of it (the teleoperation
-    layout's :class:`~pmdc.envs.teleop.LocalSite`), whose actions the view records. The
-    observation's age is always there; the action's age only where the action delay is random, a
-    playout buffer aside, or its packets may be lost (else it is a constant).
+    layout's :class:`~pmdc.envs.teleop.LocalSite`), whose actions the view records; with
+    ``packets`` (the teleoperation layout only) the packets it sent instead, as the remote
+    applies them (:class:`~pmdc.envs.teleop.PacketHistoryObservation`). The observation's age
+    is always there; the action's age only where the action delay is random, a playout buffer
+    aside, or its packets may be lost (else it is a constant).
     """
     channel = channel_of(env)
-    actions = augmented_view_without_ages(env)
+    actions = augmented_view_without_ages(env, packets)
     return DelayAgeObservation(actions, action_age=channel.constant_action_delay is None)
 
 
-def augmented_view_without_ages(env: gym.Env[Any, Any]) -> ActionHistoryObservation:
+def augmented_view_without_ages(
+    env: gym.Env[Any, Any], packets: bool = False
+) -> gym.Wrapper[np.ndarray, Any, Any, Any]:
     """A-SAC's view as this project first ran it: the observation and the actions, no ages."""
-    return ActionHistoryObservation(env, channel_of(env).max_total_delay, initial_action_of(env))
+    length = channel_of(env).max_total_delay
+    if packets:
+        return PacketHistoryObservation(env, length)
+    return ActionHistoryObservation(env, length, initial_action_of(env))
 
 
 def stochastic_view(env: gym.Env[Any, Any]) -> ActionHistoryObservation:

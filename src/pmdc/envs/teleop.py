@@ -222,12 +222,94 @@ class LocalSite(
         info["command"] = packet
         return self._with_local_now(observation), reward, terminated, truncated, info
 
+    @property
+    def position(self) -> list[float]:
+        """The local arm's position now (m): where the next packet's setpoint starts from."""
+        return self._position
+
     def _with_local_now(self, observation: np.ndarray) -> np.ndarray:
         """``observation`` (the channel's own copy) with the local part as it is now."""
         local = self.system.latest_observation[self._local_start :]  # read, not kept
         observation[self._local_start :] = local
         self._position = local[:3].tolist()
         return observation
+
+
+#: What an augmented view's history holds in the teleoperation layout: the agent's actions, or
+#: the packets it sent, as the remote applies them (:class:`PacketHistoryObservation`).
+HISTORIES = ("actions", "packets")
+
+
+class PacketHistoryObservation(
+    gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray], gym.utils.RecordConstructorArgs
+):
+    """Appends the last ``length`` packets sent, oldest first, as the remote applies them.
+
+    In the teleoperation layout the remote applies a packet's setpoint: the local position it
+    left from plus the agent's offset. A history of the agent's actions
+    (:class:`~pmdc.delays.views.ActionHistoryObservation`) leaves out where the hand was as each
+    packet left, which the hand now does not tell once the operator pauses or turns, so an
+    augmented state of actions alone is not Markov: the packets in flight, which settle the
+    remote's coming motion, are not in it. Each entry here is a packet's gain action and its
+    setpoint relative to the local position now, divided by the system's ``offset_bound``: for
+    a packet just sent under ``command="gains+setpoint"``, from a hand that has not moved since,
+    the agent's action itself. Before the first packet the history holds what the remote does
+    then: mid-range gains (the channel's initial packet) and the start position it holds.
+
+    Args:
+        env: the :class:`LocalSite` (it reports each packet in ``info["command"]``).
+        length: number of past packets to append (0 leaves the observation as it is).
+
+    Example:
+        >>> import pmdc
+        >>> env = pmdc.make_env("pmdc/LocalRemotePointMass-v0", delay="teleop-90-130",
+        ...                     method="asac", action_history="packets")
+        >>> env.observation_space.shape  # 12 + 17 packets x (2 gains + 3 setpoint) + 2 ages
+        (99,)
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], length: int) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, length=length)
+        gym.Wrapper.__init__(self, env)
+        if not isinstance(env, LocalSite):
+            raise TypeError(f"PacketHistoryObservation needs the LocalSite under it, got {env}")
+        observation_space = env.observation_space
+        assert isinstance(observation_space, gym.spaces.Box)
+        self.site, self.length = env, length
+        self._bound = env.system.offset_bound
+        entry_low = np.array([-1.0, -1.0, -np.inf, -np.inf, -np.inf])
+        self.observation_space = gym.spaces.Box(
+            low=np.concatenate([observation_space.low, np.tile(entry_low, length)]),
+            high=np.concatenate([observation_space.high, np.tile(-entry_low, length)]),
+            dtype=observation_space.dtype,
+        )
+        self._sent = np.zeros((length, 5))  # gains, absolute setpoint; oldest first
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the site; the history holds the no-packet, from the start position."""
+        observation, info = self.env.reset(seed=seed, options=options)
+        self._sent[:, GAINS] = self.site.initial_action[GAINS]
+        self._sent[:, 2:] = self.site.position
+        return self._augmented(observation), info
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Send the action's packet and record it."""
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        if self.length:
+            packet = info["command"]
+            self._sent[:-1] = self._sent[1:]
+            self._sent[-1, GAINS], self._sent[-1, 2:] = packet[GAINS], packet[SETPOINT]
+        return self._augmented(observation), reward, terminated, truncated, info
+
+    def _augmented(self, observation: np.ndarray) -> np.ndarray:
+        entries = self._sent.copy()
+        entries[:, 2:] -= self.site.position
+        entries[:, 2:] /= self._bound
+        return np.concatenate([observation, entries.ravel()]).astype(self.observation_space.dtype)
 
 
 def local_site_of(env: gym.Env[Any, Any]) -> LocalSite | None:

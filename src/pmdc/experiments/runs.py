@@ -127,6 +127,7 @@ class TrainedRun:
             seed=config.seed,
             pmdc_kwargs={**config.pmdc.kwargs(), "learn": False},
             residual_kwargs=self.residual,
+            action_history=config.action_history,
             **{**config.env.kwargs(), **env_kwargs},
         )
         size = int(np.prod(env.observation_space.shape or (0,)))
@@ -177,6 +178,7 @@ def load_run(path: str | os.PathLike[str]) -> TrainedRun:
         delay=config.delay,
         method=config.method,
         residual_kwargs=residual,
+        action_history=config.action_history,
         **config.env.kwargs(),
     )
     try:

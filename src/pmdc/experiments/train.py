@@ -43,6 +43,7 @@ import pmdc
 from pmdc.correction.residual import check_residual_scale
 from pmdc.delays import parse_delay
 from pmdc.envs.base import substeps_for
+from pmdc.envs.teleop import HISTORIES
 from pmdc.experiments.lockstep import METRIC_COLUMNS, SeedFailures, SeedRun, run_lockstep
 from pmdc.experiments.parallel import EnvProcess, check_can_start
 from pmdc.experiments.residual import residual_base, save_residual_base
@@ -67,7 +68,7 @@ from pmdc.experiments.settings import (
 )
 from pmdc.learning.nets import fast_cpu_settings
 from pmdc.learning.sac import SAC_PRESETS, SACConfig
-from pmdc.make import METHODS, check_method_delay, make_env
+from pmdc.make import METHODS, check_action_history, check_method_delay, make_env
 from pmdc.numbers_csv import is_number
 from pmdc.validation import check_integer, check_seed
 
@@ -97,6 +98,9 @@ class RunConfig:
             (:class:`~pmdc.correction.residual.ForecastResidual`; that method only).
         residual_packets: a ``forecast-residual`` agent sees the packets in flight and the
             observation's age, as A-SAC does (that method only).
+        action_history: what A-SAC's, BPQL's and the conservative agent's views hold of the
+            round trip's commands, ``actions`` or (teleop layout) ``packets``
+            (:func:`pmdc.make_env`).
         env: the system's keyword arguments.
         sac: SAC's hyper-parameters; ``preset``'s unless given.
         pmdc: the PMDC wrapper's and its ensemble's settings (PMDC methods only).
@@ -115,6 +119,7 @@ class RunConfig:
     parallel_env: bool = False
     residual_scale: float = 0.5
     residual_packets: bool = True
+    action_history: str = "actions"
     env: SystemConfig = field(default_factory=SystemConfig)
     sac: SACConfig = None  # type: ignore[assignment]  # preset's, resolved in __post_init__
     pmdc: PMDCConfig = field(default_factory=PMDCConfig)
@@ -140,6 +145,10 @@ class RunConfig:
         if not isinstance(self.residual_packets, bool):
             raise TypeError(
                 f"residual_packets must be True or False, got {self.residual_packets!r}"
+            )
+        if self.action_history not in HISTORIES:
+            raise ValueError(
+                f"action_history must be one of {list(HISTORIES)}, got {self.action_history!r}"
             )
         if self.sac is None:
             object.__setattr__(self, "sac", SAC_PRESETS[self.preset])
@@ -199,6 +208,21 @@ def _check_residual(config: RunConfig) -> None:
         raise ValueError(
             "parallel_env must be False for method 'forecast-residual' (its forecast PD is "
             "fitted in the training process)"
+        )
+
+
+def _check_view(config: RunConfig) -> None:
+    """Refuse a view the run's method, layout or process cannot have, before any work.
+
+    The action history must fit the method and the layout (:func:`pmdc.make.
+    check_action_history`); BPQL's critic reads the true transitions, which the environment's
+    own process (``parallel_env``) does not send back.
+    """
+    check_action_history(config.action_history, config.method, parse_delay(config.delay))
+    if config.parallel_env and config.method in ("bpql", "conservative-bpql"):
+        raise ValueError(
+            f"parallel_env must be False for method {config.method!r} (its critic learns from "
+            "the true transitions, which the environment's own process does not return)"
         )
 
 
@@ -391,6 +415,7 @@ def train_seeds(
         if config.method == "forecast-residual":
             _check_residual(config)
         _check_setpoint_frame(config)
+        _check_view(config)
         _prepare(config, path, resume=resume, load=False)  # every check before the first write
     created = [not path.exists() for path in paths]
     try:
@@ -502,6 +527,7 @@ def _build_env(config: RunConfig, residual_kwargs: dict[str, Any] | None = None)
         seed=config.seed,
         pmdc_kwargs=pmdc_kwargs,
         residual_kwargs=residual_kwargs,
+        action_history=config.action_history,
         **config.env.kwargs(),
     )
 
