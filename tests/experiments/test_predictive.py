@@ -130,8 +130,24 @@ def test_a_sweep_may_gain_rows_but_not_change_or_lose_one(tmp_path: Path) -> Non
     ]
     prepare(teleop, tmp_path)
     assert len(prepare(grown, tmp_path)) == len(teleop.jobs()) + 20
+    prepare(teleop, tmp_path)  # a row no run of which has begun may go
+    prepare(grown, tmp_path)
+    (tmp_path / "pd-predictive" / "teleop-wifi" / "seed-3").mkdir(parents=True)
     with pytest.raises(ValueError, match=r"differs in pd_controllers\); a sweep may grow"):
         prepare(teleop, tmp_path)
+
+
+def test_a_sweep_may_change_a_cell_it_has_not_begun_and_no_other(tmp_path: Path) -> None:
+    teleop = GRIDS["teleop"]
+    overrides = {**teleop.overrides, "asac": ("run.action_history=packets",)}
+    changed = dataclasses.replace(teleop, overrides=overrides)
+    prepare(teleop, tmp_path)
+    (tmp_path / "sac" / "teleop-90-130" / "seed-0").mkdir(parents=True)
+    assert prepare(changed, tmp_path)  # no A-SAC run has begun
+    prepare(teleop, tmp_path)  # nor back
+    (tmp_path / "asac" / "teleop-wifi" / "seed-4").mkdir(parents=True)
+    with pytest.raises(ValueError, match=r"differs in overrides\).*change a cell it has not"):
+        prepare(changed, tmp_path)
 
 
 def test_a_published_row_replays_from_its_ensembles_predicting_part(

@@ -164,6 +164,7 @@ def test_a_sweep_resumes_with_another_checkpoint_interval(tmp_path: Path) -> Non
     prepare(tiny(), resumed)
     assert len(prepare(tiny(checkpoint_every=200), resumed)) == len(tiny().jobs())
     assert json.loads((resumed / "sweep.json").read_text())["grid"]["checkpoint_every"] == 200
+    (resumed / "sac" / "paper-90-130" / "seed-1").mkdir(parents=True)  # a cell begun
     with pytest.raises(ValueError, match=r"differs in eval_episodes, steps\)"):
         prepare(tiny(checkpoint_every=300, steps=240, eval_episodes=3), resumed)
 

@@ -137,7 +137,7 @@ def restore(published: str | os.PathLike[str], sweep: str | os.PathLike[str]) ->
     published, sweep = Path(published), Path(sweep)
     grid = _checked_sweep("published", published)
     _check_apart(("published", published), ("sweep", sweep))
-    if check_directory(grid, sweep) is None:
+    if check_directory(grid, sweep, every_cell=True) is None:
         sweep.mkdir(parents=True, exist_ok=True)
         shutil.copy2(published / SWEEP_FILE, sweep / SWEEP_FILE)
     missing = [run for run in finished_runs(published) if not (sweep / run).exists()]

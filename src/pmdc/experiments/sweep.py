@@ -225,8 +225,9 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
     """Check ``out`` against ``grid`` and record the sweep; the jobs, before any work.
 
     A sweep directory may be rerun with a grid grown since (more seeds, cells, reference rows,
-    or steps for learned runs), never with one that changes a run it has (its
-    ``checkpoint_every`` aside: :func:`~pmdc.experiments.grids.refused_changes`).
+    or steps for learned runs) or changed in cells it has not begun, never with one that
+    changes a run it has (its ``checkpoint_every`` aside:
+    :func:`~pmdc.experiments.grids.refused_changes`).
 
     Raises:
         ValueError: if ``out`` holds a sweep of another grid, or something that is not a sweep.
@@ -241,8 +242,12 @@ def prepare(grid: Grid, out: str | os.PathLike[str], seeds: int | None = None) -
     return jobs
 
 
-def check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
-    """Refuse ``out`` unless it is new, empty or a sweep of ``grid``; its record, if any."""
+def check_directory(grid: Grid, out: Path, *, every_cell: bool = False) -> dict[str, Any] | None:
+    """Refuse ``out`` unless it is new, empty or a sweep of ``grid``; its record, if any.
+
+    A change to a cell the sweep has not begun is allowed, unless ``every_cell`` (for a copy
+    that is about to fill cells: :func:`pmdc.experiments.publish.restore`).
+    """
     record = out / SWEEP_FILE
     if record.exists():
         saved = _read_record(record)
@@ -250,13 +255,17 @@ def check_directory(grid: Grid, out: Path) -> dict[str, Any] | None:
         defaults = Grid(name=grid.name).as_dict()
         recorded = {**{key: defaults[key] for key in defaults if key not in saved["grid"]}}
         recorded.update(saved["grid"])
-        changed = refused_changes(Grid.from_dict(recorded, repr(str(record))), grid)
+        changed = refused_changes(
+            Grid.from_dict(recorded, repr(str(record))),
+            grid,
+            begun=None if every_cell else lambda cell: any((out / cell).glob("seed-*")),
+        )
         if changed:
             raise ValueError(
                 f"out {str(out)!r} holds a sweep of another grid "
                 f"(differs in {', '.join(changed)}); a sweep may grow (more seeds, cells, "
-                "rows or steps) and change its checkpoint_every, never change a run it has; use "
-                "another directory"
+                "rows or steps), change its checkpoint_every and change a cell it has not "
+                "begun, never change a run it has; use another directory"
             )
         return saved
     if out.exists() and (

@@ -26,6 +26,7 @@ import json
 import os
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -328,14 +329,19 @@ class Grid:
             raise ValueError(f"{origin}: {error}") from None
 
 
-def refused_changes(recorded: Grid, current: Grid) -> list[str]:
+def refused_changes(
+    recorded: Grid, current: Grid, begun: Callable[[str], bool] | None = None
+) -> list[str]:
     """The settings ``current`` changes in a sweep of ``recorded`` that its runs cannot resume.
 
     A sweep may grow between sessions: more cells or reference rows, and more steps for learned
     runs (the grid's ``steps``, or a cell's ``run.steps`` override; a finished run resumed with
     more steps goes on from its final checkpoint as if it had trained straight,
     :func:`pmdc.experiments.train.train`). It may change its checkpoint interval. A change to
-    any run it has is refused: every setting that differs is named.
+    any run it has is refused: every setting that differs is named. ``begun`` says whether the
+    sweep has begun a cell (``method/delay``: some seed's run directory exists); a cell not
+    begun may change or go, since no run of it would mix the two settings (default: every
+    cell is begun).
     """
     old, new = recorded.as_dict(), current.as_dict()
     changed = sorted(
@@ -343,6 +349,8 @@ def refused_changes(recorded: Grid, current: Grid) -> list[str]:
     )
     after = {job.name: job.config for job in current.jobs(1)}  # seeds differ in their seed only
     for job in recorded.jobs(1):
+        if begun is not None and not begun(job.name.rpartition("/")[0]):
+            continue
         now = after.get(job.name)
         if isinstance(job.config, RunConfig) and isinstance(now, RunConfig):
             if now.steps < job.config.steps:
