@@ -50,8 +50,9 @@ def check_method_delay(
     PMDC predicts a fixed ``alpha`` steps ahead and BPQL's critic pairs each action with the
     state ``alpha`` steps on, so their action delay must be constant and lossless; in the teleop
     layout a playout buffer (a ``buffer`` controller) makes a random forward delay constant at
-    its largest value. The conservative agent holds it so itself, but cannot replace a lost
-    action.
+    its largest value. The conservative agent holds both directions so itself, but cannot
+    replace a lost command or observation: an older one held in its place would leave actions
+    in flight that its view does not cover.
 
     Raises:
         ValueError: naming the method, the delay and what would do.
@@ -59,11 +60,15 @@ def check_method_delay(
     if method not in (*CONSTANT_DELAY_METHODS, "conservative-bpql"):
         return
     if method == "conservative-bpql":
-        if spec.action_loss > 0:
-            raise ValueError(
-                f"method {method!r} needs a lossless action delay (a lost command cannot be held "
-                f"to the largest delay), got delay {spec.text!r}"
-            )
+        for direction, loss, packet in (
+            ("action", spec.action_loss, "command"),
+            ("observation", spec.observation_loss, "observation"),
+        ):
+            if loss > 0:
+                raise ValueError(
+                    f"method {method!r} needs a lossless {direction} delay (a lost {packet} "
+                    f"cannot be held to the largest delay), got delay {spec.text!r}"
+                )
         return
     action, _ = spec.distributions(control_period_ms)
     buffered = (

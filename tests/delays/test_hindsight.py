@@ -96,5 +96,9 @@ def test_methods_that_need_a_constant_action_delay_refuse_a_random_one() -> None
         pmdc.make_env(POINT_MASS, delay="action=8-12 observation=1-5", method="bpql")
     with pytest.raises(ValueError, match="'conservative-bpql' needs a lossless action delay"):
         pmdc.make_env(POINT_MASS, delay="action=8-12 action_loss=0.1", method="conservative-bpql")
+    with pytest.raises(ValueError, match=r"lossless observation delay \(a lost observation"):
+        pmdc.make_env(
+            POINT_MASS, delay="action=8-12 observation_loss=0.05", method="conservative-bpql"
+        )
     env = pmdc.make_env(POINT_MASS, delay="action=8-12 observation=1-5", method="conservative-bpql")
     assert env.alpha == 12
