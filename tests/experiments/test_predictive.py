@@ -139,7 +139,7 @@ def test_a_sweep_may_gain_rows_but_not_change_or_lose_one(tmp_path: Path) -> Non
 
 def test_a_sweep_may_change_a_cell_it_has_not_begun_and_no_other(tmp_path: Path) -> None:
     teleop = GRIDS["teleop"]
-    overrides = {**teleop.overrides, "asac": ("run.action_history=packets",)}
+    overrides = {**teleop.overrides, "asac": (*teleop.overrides.get("asac", ()), "sac.tau=0.01")}
     changed = dataclasses.replace(teleop, overrides=overrides)
     prepare(teleop, tmp_path)
     (tmp_path / "sac" / "teleop-90-130" / "seed-0").mkdir(parents=True)
