@@ -65,17 +65,35 @@ def test_the_actor_observations_are_the_views_own_at_both_ends() -> None:
         np.testing.assert_array_equal(next_x, observations[step + 1])
 
 
-def test_the_teleop_critic_also_knows_where_the_packet_left_from() -> None:
-    env = pmdc.make_env(POINT_MASS, delay="teleop-90-130", method="bpql", seed=0, **TELEOP)
-    assert env.critic_dim == 15 + 3 and env.alpha == 12  # the playout buffer's constant delay
-    states, infos, transitions, _ = episode(env, seed=1)
-    assert len(transitions) >= 70  # 78 at most: a few in flight when the episode ends are lost
+@pytest.mark.parametrize("delay", ["teleop-90-130", "action=8 observation=0 layout=teleop"])
+def test_the_teleop_critic_also_knows_where_the_packet_left_from_and_the_pds_memory(
+    delay: str,
+) -> None:
+    env = pmdc.make_env(POINT_MASS, delay=delay, method="bpql", seed=0, **TELEOP)
+    alpha = env.alpha  # the playout buffer's constant delay at teleop-90-130
+    assert env.critic_dim == 15 + 3 + 3 and alpha == (12 if delay.startswith("teleop") else 8)
+    rng = np.random.default_rng(1)
+    env.reset(seed=1)
+    system = env.unwrapped
+    states, memories, infos, transitions = [system.latest_observation.copy()], [], [], []
+    memories.append(system.previous_error.copy())
+    for _ in range(system.episode_steps + system.settle_steps):
+        *_, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        states.append(system.latest_observation.copy())
+        memories.append(system.previous_error.copy())
+        infos.append(info["environment_info"])
+        transitions += info["hindsight"]
+    assert len(transitions) >= len(states) - alpha - 10  # a few in flight at the end are lost
     for _, _, reward, _, critic, next_critic in transitions:
         time = time_of(critic[:15], states)
         np.testing.assert_array_equal(next_critic[:15], states[time + 1])
-        # The packet applied at `time` left 12 steps earlier, from where the operator was then.
-        np.testing.assert_array_equal(critic[15:], states[time - 12][6:9])
+        # The packet applied at `time` left alpha steps earlier, from where the operator was
+        # then; the remote PD's derivative term reads its error of the step before.
+        np.testing.assert_array_equal(critic[15:18], states[time - alpha][6:9])
+        np.testing.assert_array_equal(critic[18:], memories[time])
+        np.testing.assert_array_equal(next_critic[18:], memories[time + 1])
         assert reward == pytest.approx(-infos[time]["tracking_error"], abs=1e-12)
+    assert any(np.abs(critic[18:]).max() > 0 for *_, critic, _ in transitions)
 
 
 def test_the_conservative_channel_holds_both_directions_at_their_largest_delay() -> None:

@@ -14,7 +14,10 @@ keeps each step's actor data until then and reports the whole transition in
 view, with the delays), the action, the reward of the true transition, ``-||x_R - x_L||`` of
 ``s_{n + alpha + 1}`` (the system's own reward function: the paper's known reward), and the
 critic's observations ``c``: ``s_{n + alpha}``, and in the teleoperation layout also the local
-arm's position when the packet left, which the setpoint it carries is relative to.
+arm's position when the packet left, which the setpoint it carries is relative to, and the
+remote PD's error of the step before (eq. 6's ``e_prev``, set by the previous packet's setpoint,
+which the derivative term reads: without it the critic's state is not Markov, and ``Q(c_n,
+a_n)`` averages over the action before).
 
 Transitions whose states never arrive (the agent's last actions, which land after the system's
 episode, or packets still in flight or lost when it ends) are dropped.
@@ -77,11 +80,12 @@ class HindsightTransitions(
         self.teleop = local_site_of(env) is not None
         state_space = channel.observation_space
         assert isinstance(state_space, gym.spaces.Box)
-        self.critic_dim = state_space.shape[0] + (3 if self.teleop else 0)
+        self.critic_dim = state_space.shape[0] + (6 if self.teleop else 0)
         self._step = 0
         self._observation = np.zeros(0)
         self._states: dict[int, np.ndarray] = {}  # true states by time
         self._sent_from: dict[int, np.ndarray] = {}  # the local position as step n's packet left
+        self._memory: dict[int, np.ndarray] = {}  # the remote PD's previous error by time
         self._pending: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def reset(
@@ -92,6 +96,7 @@ class HindsightTransitions(
         self._step, self._observation = 0, observation
         self._states = {0: np.array(self.system.latest_observation, dtype=np.float64)}
         self._sent_from, self._pending = {}, {}
+        self._memory = {0: self.system.previous_error.copy()}
         return observation, {**info, "hindsight": []}
 
     def step(
@@ -102,6 +107,8 @@ class HindsightTransitions(
         if self.teleop:  # the local site's arm now: what this packet's setpoint is relative to
             self._sent_from[step] = np.array(self.system.latest_observation[6:9])
         observation, reward, terminated, truncated, info = self.env.step(action)
+        if self.teleop:  # the system has stepped once: its time is now step + 1
+            self._memory[step + 1] = self.system.previous_error.copy()
         self._pending[step] = (self._observation, np.array(action, dtype=np.float32), observation)
         self._step, self._observation = step + 1, observation
         for time, state in info["arrivals"]:
@@ -125,6 +132,8 @@ class HindsightTransitions(
         oldest = min(self._pending, default=self._step) + self.alpha
         for time in [time for time in self._states if time < oldest]:
             del self._states[time]
+        for time in [time for time in self._memory if time < oldest]:
+            del self._memory[time]
         for sent in [sent for sent in self._sent_from if sent < oldest - self.alpha]:
             del self._sent_from[sent]
         return completed
@@ -132,4 +141,4 @@ class HindsightTransitions(
     def _critic(self, time: int, step: int) -> np.ndarray:
         if not self.teleop:
             return self._states[time]
-        return np.concatenate([self._states[time], self._sent_from[step]])
+        return np.concatenate([self._states[time], self._sent_from[step], self._memory[time]])

@@ -238,6 +238,15 @@ class LocalRemoteEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         return self._latest
 
+    @property
+    def previous_error(self) -> np.ndarray:
+        """The remote PD's memory: the error it measured the step before (eq. 6's ``e_prev``).
+
+        With its arms' states it makes the system's state Markov: the next step's derivative
+        term reads it. Read it, do not change it.
+        """
+        return self._previous_error
+
     # The two arms, supplied by a subclass.
 
     @abstractmethod
