@@ -17,6 +17,7 @@ from pmdc.delays.channel import constant_delay_steps
 from pmdc.delays.hindsight import HindsightTransitions
 from pmdc.envs.base import DEFAULT_CONTROL_PERIOD_MS
 from pmdc.envs.teleop import CONTROLLERS, HISTORIES, LocalSite
+from pmdc.validation import check_choice
 
 #: The learners' views: ``sac`` sees the latest observation, ``asac`` adds every action in flight
 #: and the delays (``asac-no-age``: the actions only), ``pmdc`` and ``pmdc-absp`` see the predicted
@@ -92,8 +93,7 @@ def check_action_history(action_history: str, method: str, spec: DelaySpec) -> N
     Raises:
         ValueError: naming the setting, its value and what is allowed.
     """
-    if action_history not in HISTORIES:
-        raise ValueError(f"action_history must be one of {list(HISTORIES)}, got {action_history!r}")
+    check_choice("action_history", action_history, HISTORIES)
     if action_history == "packets" and (method not in HISTORY_METHODS or spec.layout != "teleop"):
         raise ValueError(
             f"action_history 'packets' is for methods {list(HISTORY_METHODS)} in the teleop "

@@ -96,7 +96,7 @@ class HindsightTransitions(
         self._step, self._observation = 0, observation
         self._states = {0: np.array(self.system.latest_observation, dtype=np.float64)}
         self._sent_from, self._pending = {}, {}
-        self._memory = {0: self.system.previous_error.copy()}
+        self._memory = {0: self.system.previous_error.copy()} if self.teleop else {}
         return observation, {**info, "hindsight": []}
 
     def step(

@@ -70,7 +70,7 @@ from pmdc.learning.nets import fast_cpu_settings
 from pmdc.learning.sac import SAC_PRESETS, SACConfig
 from pmdc.make import METHODS, check_action_history, check_method_delay, make_env
 from pmdc.numbers_csv import is_number
-from pmdc.validation import check_integer, check_seed
+from pmdc.validation import check_choice, check_integer, check_seed
 
 #: Settings a resumed run may change: they do not alter what is learnt.
 RESUMABLE_CHANGES = ("steps", "checkpoint_every", "eval_episodes")
@@ -146,10 +146,7 @@ class RunConfig:
             raise TypeError(
                 f"residual_packets must be True or False, got {self.residual_packets!r}"
             )
-        if self.action_history not in HISTORIES:
-            raise ValueError(
-                f"action_history must be one of {list(HISTORIES)}, got {self.action_history!r}"
-            )
+        check_choice("action_history", self.action_history, HISTORIES)
         if self.sac is None:
             object.__setattr__(self, "sac", SAC_PRESETS[self.preset])
 
