@@ -10,10 +10,13 @@ process, ``seeds_per_process=1``), then as it runs now (each cell's seeds traine
 ensemble from ``--steps / 80`` transitions (its 1k of 80k). Prints each side's seed-steps per
 second (whole, and by phase: :func:`side`) and the peak memory of its processes, and last the
 throughput ratio of an 80k-step run's mix of phases, the median over ``--rounds`` rounds.
+``--bf16`` runs both sides in bfloat16; ``--bf16-together`` only the seeds-together side, which
+measures issue 17's whole change (batched seeds and bf16) against the fp32 grid as it runs.
 
     python benchmarks/grid_throughput.py [--steps 800] [--seeds 5] [--workers 2] [--rounds 3]
                                          [--delay paper-250-290]
-                                         [--methods sac,asac,pmdc,pmdc-absp] [--bf16]
+                                         [--methods sac,asac,pmdc,pmdc-absp]
+                                         [--bf16 | --bf16-together]
 """
 
 from __future__ import annotations
@@ -30,11 +33,11 @@ from pmdc.experiments.grids import Grid, load_grid
 from pmdc.experiments.sweep import run_sweep
 
 
-def grid(args: argparse.Namespace) -> Grid:
+def grid(args: argparse.Namespace, bf16: bool) -> Grid:
     settings = [
         f"sac.learning_starts={args.steps // 4}",
         f"pmdc.dynamics.learning_starts={max(args.steps // 80, 1)}",
-        f"sac.bf16={str(args.bf16).lower()}",
+        f"sac.bf16={str(bf16).lower()}",
     ]
     fields = {
         **load_grid("paper").as_dict(),
@@ -52,7 +55,7 @@ def grid(args: argparse.Namespace) -> Grid:
     return Grid.from_dict(fields, "the benchmark's grid")
 
 
-def side(args: argparse.Namespace, seeds_per_process: int | None) -> dict[str, float]:
+def side(args: argparse.Namespace, seeds_per_process: int | None, bf16: bool) -> dict[str, float]:
     """The grid run one way: its throughputs (seed-steps/s) and largest peak memory (MiB).
 
     ``whole``: every run's steps over the sweep's wall time, process start-up, environment
@@ -64,7 +67,7 @@ def side(args: argparse.Namespace, seeds_per_process: int | None) -> dict[str, f
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         outcomes = run_sweep(
-            grid(args), folder, workers=args.workers, seeds_per_process=seeds_per_process
+            grid(args, bf16), folder, workers=args.workers, seeds_per_process=seeds_per_process
         )
         wall = time.perf_counter() - start
         failed = [outcome for outcome in outcomes if outcome.status != "done"]
@@ -111,7 +114,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--delay", default="paper-250-290")
     parser.add_argument("--methods", default="sac,asac,pmdc,pmdc-absp")
-    parser.add_argument("--bf16", action="store_true", help="both sides in bfloat16")
+    precision = parser.add_mutually_exclusive_group()
+    precision.add_argument("--bf16", action="store_true", help="both sides in bfloat16")
+    precision.add_argument(
+        "--bf16-together", action="store_true", help="the seeds-together side alone in bfloat16"
+    )
     parser.add_argument("--rounds", type=int, default=3, help="each side once a round")
     args = parser.parse_args()
     args.methods = [method for method in args.methods.split(",") if method]
@@ -119,8 +126,8 @@ def main() -> None:
     print(f"{jobs} runs of {args.steps} steps, {args.workers} workers", flush=True)
     ratios: dict[str, list[float]] = {"whole": [], "warm-up": [], "learning": [], "paper mix": []}
     for round_ in range(args.rounds):  # the sides alternate: the machine's load drifts
-        before = side(args, seeds_per_process=1)
-        after = side(args, seeds_per_process=None)
+        before = side(args, seeds_per_process=1, bf16=args.bf16)
+        after = side(args, seeds_per_process=None, bf16=args.bf16 or args.bf16_together)
         for name, rates in (("one seed per process", before), ("seeds together", after)):
             figures = ", ".join(f"{key} {rates[key]:.1f}" for key in ratios)
             print(
@@ -132,8 +139,9 @@ def main() -> None:
             values.append(after[key] / before[key])
     print(", ".join(f"{key} {statistics.median(values):.2f}x" for key, values in ratios.items()))
     ratio = statistics.median(ratios["paper mix"])
+    together = "seeds together in bf16" if args.bf16_together else "seeds together"
     print(
-        f"grid throughput (80k-step mix), seeds together / one seed per process, median of "
+        f"grid throughput (80k-step mix), {together} / one seed per process, median of "
         f"{args.rounds} rounds: {ratio:.2f}x"
     )
 
