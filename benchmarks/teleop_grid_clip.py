@@ -71,7 +71,7 @@ def main() -> None:
     parser.add_argument("--delay", required=True, help="one of the sweep's delays")
     parser.add_argument("--out", type=Path, required=True, help="the clip, an .mp4 file")
     args = parser.parse_args()
-    check_video_path(args.out)
+    check_video_path(args.out, "--out")
     grid, seeds, runs = collect(args.sweep)
     if args.delay not in grid.delays:
         parser.error(f"--delay must be one of {list(grid.delays)}, got {args.delay!r}")

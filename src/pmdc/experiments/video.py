@@ -21,13 +21,18 @@ from pmdc.experiments.rundir import atomic_path
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
-def check_video_path(path: str | os.PathLike[str]) -> Path:
-    """``path`` if it ends in a video suffix and its folder exists, else a one-line error."""
+def check_video_path(path: str | os.PathLike[str], argument: str = "--video") -> Path:
+    """``path`` if it ends in a video suffix and its folder exists, else a one-line error.
+
+    ``argument`` is the option the error names (the CLI's ``--video``, a benchmark's ``--out``).
+    """
     path = Path(path)
     if path.suffix not in VIDEO_SUFFIXES:
-        raise ValueError(f"--video must end in one of {list(VIDEO_SUFFIXES)}, got {str(path)!r}")
+        raise ValueError(f"{argument} must end in one of {list(VIDEO_SUFFIXES)}, got {str(path)!r}")
     if not path.parent.is_dir():
-        raise ValueError(f"--video {str(path)!r}: the folder {str(path.parent)!r} does not exist")
+        raise ValueError(
+            f"{argument} {str(path)!r}: the folder {str(path.parent)!r} does not exist"
+        )
     return path
 
 
