@@ -20,7 +20,8 @@ def quick(**overrides: object) -> RunConfig:
 
 def evaluation(path: Path) -> dict[str, object]:
     summary = json.loads((path / "summary.json").read_text())
-    process = ("wall_time", "seeds_together", "peak_memory_mib")  # the process's, not the run's
+    # The process's, not the run's.
+    process = ("wall_time", "core_time", "seeds_together", "peak_memory_mib")
     return {key: value for key, value in summary.items() if key not in process}
 
 
@@ -82,3 +83,27 @@ def test_seeds_of_different_cells_are_refused_before_any_work(tmp_path: Path) ->
     with pytest.raises(ValueError, match="each out must appear once"):
         train_seeds([sac, other], [tmp_path / "a", tmp_path / "a"], progress=False)
     assert not any(tmp_path.iterdir())
+
+
+def test_each_seed_counts_its_share_of_the_process_time(tmp_path: Path) -> None:
+    # Seed 0 resumes at 600 steps, seed 1 starts: once seed 0 has finished, seed 1 trains alone.
+    ahead, fresh = tmp_path / "ahead", tmp_path / "fresh"
+    train(quick(steps=600), ahead, progress=False)
+    before = json.loads((ahead / "summary.json").read_text())["core_time"]
+    train_seeds([quick(), quick(seed=1)], [ahead, fresh], resume=True, progress=False)
+    first, second = (json.loads((out / "summary.json").read_text()) for out in (ahead, fresh))
+    assert first["seeds_together"] == second["seeds_together"] == 2
+    for summary in (first, second):
+        assert 0 < summary["core_time"] <= summary["wall_time"]
+    # The second process's time is split between the two, not counted for each.
+    assert (first["core_time"] - before) + second["core_time"] <= second["wall_time"]
+    assert second["core_time"] > second["wall_time"] / 2  # its steps alone count whole
+
+
+def test_a_resumed_seed_keeps_its_share(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    train(quick(steps=600), out, progress=False)
+    first = json.loads((out / "summary.json").read_text())["core_time"]
+    train(quick(), out, resume=True, progress=False)
+    summary = json.loads((out / "summary.json").read_text())
+    assert first < summary["core_time"] <= summary["wall_time"]

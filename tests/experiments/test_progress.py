@@ -8,6 +8,7 @@ import pytest
 from pmdc.cli import main
 from pmdc.experiments.lockstep import METRIC_COLUMNS
 from pmdc.experiments.progress import core_seconds_left, describe, sweep_progress
+from pmdc.experiments.report.tables import core_seconds
 from pmdc.experiments.sweep import prepare
 
 from .sweeps import tiny
@@ -87,6 +88,14 @@ def test_the_compute_left_is_at_the_sweeps_measured_costs(sweep: Path) -> None:
     assert seconds == pytest.approx(30.0 + (1_100 - 220) * 66.0 / 1_100)
 
 
+def test_a_runs_recorded_share_of_its_processes_is_its_cost(sweep: Path) -> None:
+    # Part of it alone, part with another seed: its core_time, not wall_time / seeds_together.
+    finished = {"steps": 1_100, "wall_time": 66.0, "seeds_together": 2, "core_time": 55.0}
+    write_run(sweep / f"pmdc/{CELL}/seed-1", summary=finished)
+    seconds, _ = core_seconds_left(sweep, sweep_progress(sweep))
+    assert seconds == pytest.approx(30.0 + (1_100 - 220) * 55.0 / 1_100)
+
+
 @pytest.mark.parametrize(
     ("summary", "finished"),
     [
@@ -132,3 +141,9 @@ def test_progress_refuses_bad_input_before_reading(
     assert "directory must name a directory" in capsys.readouterr().err
     with pytest.raises(ValueError, match="workers must be an integer >= 1"):
         describe(tmp_path, workers=0)
+
+
+def test_the_reports_core_time_is_the_recorded_share_where_there_is_one() -> None:
+    assert core_seconds({"wall_time": 66.0, "seeds_together": 2, "core_time": 55.0}) == 55.0
+    assert core_seconds({"wall_time": 66.0, "seeds_together": 2}) == 33.0  # older runs
+    assert core_seconds({"wall_time": 66.0}) == 66.0

@@ -98,6 +98,9 @@ class SeedRun:
                 on_env(env, _load_dynamics_state, checkpoint["dynamics"])
             self.steps, self.episode = checkpoint["steps"], checkpoint["episode"]
             wall_offset = checkpoint["wall"]
+        # This seed's share of its processes' time: a process's time split over the seeds it was
+        # stepping (run_lockstep). A checkpoint from before the share was kept counts as alone.
+        self.core_time = wall_offset if checkpoint is None else checkpoint.get("core", wall_offset)
         _truncate_metrics(out / METRICS, self.episode)
         self.start = time.perf_counter() - wall_offset
         every = config.checkpoint_every
@@ -207,6 +210,7 @@ class SeedRun:
             "steps": self.steps,
             "episode": self.episode,
             "wall": time.perf_counter() - self.start,
+            "core": self.core_time,
         }
         path = self.out / CHECKPOINT
         try:
@@ -238,6 +242,8 @@ class SeedRun:
             # The process's, shared with the seeds trained with this one: their number, and its
             # peak resident memory (MiB).
             "seeds_together": self.seeds_together,
+            # This seed's share of the wall time of every process it trained in.
+            "core_time": self.core_time,
             "cpu": cpu_model(),
             "peak_memory_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         }
@@ -269,6 +275,7 @@ def run_lockstep(runs: Sequence[SeedRun], progress: bool | None) -> None:
         if run.running and run.steps >= run.config.steps:  # stopped in its final evaluation
             run.guarded(run.finish)
     active = [r for r in runs if r.running]
+    clock = time.perf_counter()
     try:
         while active:
             for run in active:
@@ -295,6 +302,10 @@ def run_lockstep(runs: Sequence[SeedRun], progress: bool | None) -> None:
             if not overlapped:  # (BPQL's buffer fills a delay after its first steps)
                 _update([r for r in learners if r.running and r.agent.buffer.size], sac)
             _train_deferred([r for r in deferred if r.running])
+            now = time.perf_counter()
+            for run in active:  # the step's time, split over the seeds it stepped
+                run.core_time += (now - clock) / len(active)
+            clock = now
             for run in active:
                 if run.running:
                     run.guarded(run.end_episode_if_over)

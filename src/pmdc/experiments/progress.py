@@ -185,6 +185,9 @@ def _cost(run: Path, steps: int | None) -> float | None:
         return None
     if steps is None:
         return float(wall_time)
+    core_time = summary.get("core_time")  # its share of its processes' time, where recorded
+    if isinstance(core_time, int | float) and core_time >= 0:
+        return float(core_time) / summary["steps"]  # is_finished: steps >= 1
     together = summary.get("seeds_together", 1)  # older runs trained alone
     if not (isinstance(together, int) and together >= 1):
         return None

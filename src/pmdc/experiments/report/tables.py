@@ -114,7 +114,14 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list
 
 
 def core_seconds(summary: dict[str, Any]) -> float:
-    """A run's share of its process's training wall time: seeds trained together split it."""
+    """A run's share of its processes' training wall time: seeds trained together split it.
+
+    ``core_time`` where the run recorded it (since 2026-12-20: exact when a seed trained alone
+    for part of its run and with others for the rest); before, the wall time over the last
+    process's ``seeds_together``.
+    """
+    if "core_time" in summary:
+        return float(summary["core_time"])
     return float(summary["wall_time"]) / int(summary.get("seeds_together", 1))
 
 
