@@ -5,8 +5,10 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 
 from pmdc.experiments.lockstep import SeedFailures
+from pmdc.experiments.rundir import CHECKPOINT
 from pmdc.experiments.train import RunConfig, train, train_seeds
 from pmdc.learning.dynamics import EnsembleDivergence, EnsembleDynamics
 from tests.experiments.test_train import quick as quick_run
@@ -107,3 +109,19 @@ def test_a_resumed_seed_keeps_its_share(tmp_path: Path) -> None:
     train(quick(), out, resume=True, progress=False)
     summary = json.loads((out / "summary.json").read_text())
     assert first < summary["core_time"] <= summary["wall_time"]
+
+
+def test_a_checkpoint_without_a_share_counts_as_trained_in_the_pack_it_resumes_into(
+    tmp_path: Path,
+) -> None:
+    ahead, fresh = tmp_path / "ahead", tmp_path / "fresh"
+    for out in (ahead, fresh):
+        train(quick(steps=600, seed=int(out == fresh)), out, progress=False)
+        state = torch.load(out / CHECKPOINT, weights_only=False)
+        del state["core"]  # as the grid's checkpoints before 2026-12-20
+        torch.save(state, out / CHECKPOINT)
+    walls = [torch.load(out / CHECKPOINT, weights_only=False)["wall"] for out in (ahead, fresh)]
+    train_seeds([quick(), quick(seed=1)], [ahead, fresh], resume=True, progress=False)
+    for out, wall in zip((ahead, fresh), walls, strict=True):
+        summary = json.loads((out / "summary.json").read_text())
+        assert wall / 2 < summary["core_time"] < summary["wall_time"] - wall / 2

@@ -99,8 +99,10 @@ class SeedRun:
             self.steps, self.episode = checkpoint["steps"], checkpoint["episode"]
             wall_offset = checkpoint["wall"]
         # This seed's share of its processes' time: a process's time split over the seeds it was
-        # stepping (run_lockstep). A checkpoint from before the share was kept counts as alone.
-        self.core_time = wall_offset if checkpoint is None else checkpoint.get("core", wall_offset)
+        # stepping (run_lockstep). A checkpoint from before the share was kept has only the wall
+        # time, which run_lockstep splits as if it was the pack it resumes into.
+        self.core_recorded = checkpoint is None or "core" in checkpoint
+        self.core_time = checkpoint["core"] if checkpoint and "core" in checkpoint else wall_offset
         _truncate_metrics(out / METRICS, self.episode)
         self.start = time.perf_counter() - wall_offset
         every = config.checkpoint_every
@@ -272,6 +274,8 @@ def run_lockstep(runs: Sequence[SeedRun], progress: bool | None) -> None:
     deferred = [r for r in runs if getattr(r.env, "defer_training", False)]
     for run in runs:
         run.seeds_together = len(runs)
+        if not run.core_recorded:
+            run.core_time /= len(runs)
         if run.running and run.steps >= run.config.steps:  # stopped in its final evaluation
             run.guarded(run.finish)
     active = [r for r in runs if r.running]
