@@ -8,7 +8,7 @@ import pytest
 from pmdc.cli import main
 from pmdc.experiments.lockstep import METRIC_COLUMNS
 from pmdc.experiments.progress import core_seconds_left, describe, sweep_progress
-from pmdc.experiments.report.tables import core_seconds
+from pmdc.experiments.rundir import core_seconds
 from pmdc.experiments.sweep import prepare
 
 from .sweeps import tiny

@@ -29,6 +29,7 @@ from pmdc.experiments.rundir import (
     METRICS,
     SUMMARY,
     checked_directory,
+    core_seconds,
     is_finished,
     read_json,
     read_metrics,
@@ -185,13 +186,10 @@ def _cost(run: Path, steps: int | None) -> float | None:
         return None
     if steps is None:
         return float(wall_time)
-    core_time = summary.get("core_time")  # its share of its processes' time, where recorded
-    if isinstance(core_time, int | float) and core_time >= 0:
-        return float(core_time) / summary["steps"]  # is_finished: steps >= 1
     together = summary.get("seeds_together", 1)  # older runs trained alone
     if not (isinstance(together, int) and together >= 1):
         return None
-    return float(wall_time) / (summary["steps"] * together)  # is_finished: steps >= 1
+    return core_seconds(summary) / summary["steps"]  # is_finished: steps >= 1
 
 
 def _steps_so_far(run: Path) -> int:

@@ -83,6 +83,18 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
         file.write(text)
 
 
+def core_seconds(summary: dict[str, Any]) -> float:
+    """A run's share of its processes' training wall time: seeds trained together split it.
+
+    ``core_time`` where the run recorded it (since 2026-12-20: exact when a seed trained alone
+    for part of its run and with others for the rest); before, the wall time over the last
+    process's ``seeds_together``.
+    """
+    if isinstance(summary.get("core_time"), int | float):
+        return float(summary["core_time"])
+    return float(summary["wall_time"]) / int(summary.get("seeds_together", 1))
+
+
 def read_json(path: str | os.PathLike[str]) -> Any:
     """The JSON in ``path``; a ``ValueError`` naming the file if it is not JSON."""
     try:

@@ -22,7 +22,6 @@ from pmdc.experiments.report.figures import (
 from pmdc.experiments.report.published import PAPER_TABLE_I
 from pmdc.experiments.report.tables import (
     FAILED_EPISODE,
-    core_seconds,
     is_paper_grid,
     median_wall_time,
     table_comparisons,
@@ -34,7 +33,7 @@ from pmdc.experiments.report.tables import (
     table_seeds,
     table_teleoperation,
 )
-from pmdc.experiments.rundir import atomic_write_text, cpu_model
+from pmdc.experiments.rundir import atomic_write_text, core_seconds, cpu_model
 
 REPORT_FILE = "REPORT.md"
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
@@ -20,6 +19,7 @@ from pmdc.experiments.report.statistics import (
 )
 from pmdc.experiments.rundir import (
     EVALUATION,
+    core_seconds,
 )
 
 TABLE_I_STEPS = 80_000
@@ -111,18 +111,6 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return lines
-
-
-def core_seconds(summary: dict[str, Any]) -> float:
-    """A run's share of its processes' training wall time: seeds trained together split it.
-
-    ``core_time`` where the run recorded it (since 2026-12-20: exact when a seed trained alone
-    for part of its run and with others for the rest); before, the wall time over the last
-    process's ``seeds_together``.
-    """
-    if "core_time" in summary:
-        return float(summary["core_time"])
-    return float(summary["wall_time"]) / int(summary.get("seeds_together", 1))
 
 
 def median_wall_time(runs: Sequence[Run]) -> float:
