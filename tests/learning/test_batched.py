@@ -1,6 +1,9 @@
 """Learners batched over seeds compute exactly what each computes alone."""
 
+import dataclasses
+
 import numpy as np
+import pytest
 import torch
 
 from pmdc.learning.dynamics import DynamicsConfig, EnsembleDynamics, train_ensembles
@@ -9,8 +12,8 @@ from pmdc.learning.sac import SAC, SACConfig, act_batch, update_batch
 CONFIG = SACConfig(hidden=(32, 32), batch_size=16, learning_starts=0)
 
 
-def agent(seed: int) -> SAC:
-    learner = SAC(5, 2, CONFIG, seed=seed)
+def agent(seed: int, config: SACConfig = CONFIG) -> SAC:
+    learner = SAC(5, 2, config, seed=seed)
     rng = np.random.default_rng(seed)
     for _ in range(64):
         learner.buffer.add(
@@ -33,8 +36,11 @@ def same(first: SAC, second: SAC) -> bool:
     return all(torch.equal(a, b) for a, b in pairs)
 
 
-def test_a_batched_update_is_each_seeds_own_update() -> None:
-    alone, together = [agent(seed) for seed in range(3)], [agent(seed) for seed in range(3)]
+@pytest.mark.parametrize("bf16", [False, True])
+def test_a_batched_update_is_each_seeds_own_update(bf16: bool) -> None:
+    config = dataclasses.replace(CONFIG, bf16=bf16)
+    alone = [agent(seed, config) for seed in range(3)]
+    together = [agent(seed, config) for seed in range(3)]
     for _ in range(5):
         losses = [learner.update() for learner in alone]
         assert update_batch(together) == losses

@@ -1,3 +1,4 @@
+import dataclasses
 import io
 
 import numpy as np
@@ -9,9 +10,9 @@ from pmdc.learning.sac import SAC, ReplayBuffer, SACConfig
 SMALL = SACConfig(hidden=(32, 32), learning_starts=64, batch_size=64, buffer_size=1_000)
 
 
-def bandit_agent(seed: int = 0) -> SAC:
+def bandit_agent(seed: int = 0, config: SACConfig = SMALL) -> SAC:
     """One-step episodes with reward -(a - 0.5)^2: the best action is 0.5."""
-    agent = SAC(1, 1, SMALL, seed=seed)
+    agent = SAC(1, 1, config, seed=seed)
     rng = np.random.default_rng(seed)
     for _ in range(500):
         action = rng.uniform(-1.0, 1.0, size=1)
@@ -29,13 +30,21 @@ def test_actions_lie_in_the_box_and_the_deterministic_one_repeats() -> None:
     assert np.array_equal(agent.act(observation, True), agent.act(observation, True))
 
 
-def test_sac_learns_the_best_action_of_a_bandit() -> None:
-    agent = bandit_agent()
+@pytest.mark.parametrize("bf16", [False, True])
+def test_sac_learns_the_best_action_of_a_bandit(bf16: bool) -> None:
+    agent = bandit_agent(config=dataclasses.replace(SMALL, bf16=bf16))
     before = abs(agent.act(np.ones(1), deterministic=True)[0] - 0.5)
     for _ in range(1_500):
         agent.update()
     after = abs(agent.act(np.ones(1), deterministic=True)[0] - 0.5)
     assert before > 0.3 and after < 0.15  # the entropy bonus keeps it a little short of 0.5
+
+
+def test_bf16_runs_the_matrix_products_in_bfloat16() -> None:
+    fp32 = bandit_agent()
+    bf16 = bandit_agent(config=dataclasses.replace(SMALL, bf16=True))
+    assert [fp32.update() for _ in range(3)] != [bf16.update() for _ in range(3)]
+    assert all(p.dtype == torch.float32 for p in bf16.actor.parameters())  # kept in fp32
 
 
 def test_the_target_critics_follow_by_tau() -> None:
