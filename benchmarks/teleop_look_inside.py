@@ -10,7 +10,8 @@ at the median gains held: the predictive PD on the run's ensemble; and the sweep
 where the row has run, and the policy's offsets at those gains); the median
 gains it chose; how much of the operator's coming motion its offset anticipates (the best lead,
 the slope, the share explained); its entropy coefficient, its critics' mean value against the
-return its rewards imply, and the share of saturated action components. Writes every run's
+return its rewards imply, their one-step residual on their replay (whether they fit their own
+targets), and the share of saturated action components. Writes every run's
 figures to ``--out`` (JSON) and prints, last, a table of each cell's medians over its seeds.
 
     python benchmarks/teleop_look_inside.py --sweep runs/teleop --out results/teleop/inside.json \\
@@ -55,6 +56,7 @@ COLUMNS = (
     "alpha",
     "mean Q",
     "implied return",
+    "residual",
     "saturated",
 )
 
@@ -84,6 +86,7 @@ def figures(
     critic = inside.critic
     row["alpha"], row["mean Q"] = critic.entropy_coefficient, critic.mean_q
     row["implied return"], row["saturated"] = critic.implied_return, critic.saturated
+    row["residual"] = critic.residual
     row["steps"] = run.steps
     return row
 

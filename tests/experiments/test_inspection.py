@@ -10,10 +10,17 @@ import torch
 import pmdc
 from pmdc.correction import PredictiveDelayCorrection, PredictivePD
 from pmdc.experiments.evaluation import evaluate
-from pmdc.experiments.inspection import OFFSET, _ActionLog, look_inside, offset_lead
+from pmdc.experiments.inspection import (
+    OFFSET,
+    _ActionLog,
+    look_inside,
+    offset_lead,
+    one_step_residual,
+)
 from pmdc.experiments.rundir import CHECKPOINT, POLICY, SUMMARY, read_json
 from pmdc.experiments.runs import policy_of
 from pmdc.experiments.train import RunConfig, train
+from tests.learning.test_sac import bandit_agent
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
@@ -57,7 +64,7 @@ def test_the_policy_row_is_the_runs_own_evaluation(setpoint_run: Path) -> None:
     assert 0 < kp <= 60 and 0 <= kd and kp_iqr >= 0 and kd_iqr >= 0
     assert inside.offset is not None and 0 < inside.offset.mean_offset <= 1000 * 0.25 * 3**0.5
     critic = inside.critic
-    assert critic.implied_return < 0 and np.isfinite(critic.mean_q)
+    assert critic.implied_return < 0 and np.isfinite(critic.mean_q) and np.isfinite(critic.residual)
     assert 0 <= critic.saturated <= 1 and critic.entropy_coefficient == pytest.approx(1.0)
 
 
@@ -198,4 +205,18 @@ def test_a_published_run_is_looked_inside_alike_but_for_its_critic(
     assert cut.ablations == whole.ablations and cut.gains == whole.gains
     assert cut.offset == whole.offset
     assert np.isnan(cut.critic.mean_q) and np.isnan(cut.critic.implied_return)
+    assert np.isnan(cut.critic.residual)
     assert cut.critic.entropy_coefficient == whole.critic.entropy_coefficient
+
+
+def test_critics_that_fit_their_targets_leave_no_one_step_residual() -> None:
+    # One-step episodes (terminal): the target is the reward alone, which training fits.
+    agent = bandit_agent()
+    before = abs(one_step_residual(agent))
+    for _ in range(1_500):
+        agent.update()
+    after = abs(one_step_residual(agent))
+    assert before > 0.05 and after < 0.2 * before
+    buffer = agent.buffer  # what the residual is here: min Q(c, a) - r
+    q = agent.q_values(buffer.observations, buffer.actions).min(0).values[: buffer.size]
+    assert after == pytest.approx(abs(float((q - buffer.rewards[: buffer.size]).mean())), rel=1e-4)

@@ -31,8 +31,12 @@ PMDC ensemble frozen):
   on the replay's transitions against the return their rewards imply, ``mean reward /
   (1 - gamma)`` (what the critic would hold with the entropy bonus gone, for a policy as good
   as the replay's average behaviour: a policy better than its early transitions is valued above
-  it without error); and the share of the policy's action components within 0.05 of the bounds
-  (the tanh saturated).
+  it without error); whether the critics fit their own targets, the mean one-step residual
+  ``min Q(c, a) - r - gamma * min Q(c', mu(x'))`` over the replay with the deterministic
+  policy ``mu`` (:func:`one_step_residual`: near 0 for critics that do, up to the entropy
+  bonus's share, which ``mu`` leaves out; the mean value's gap to the implied return is then
+  the replay's, not the critics'); and the share of the policy's action components within 0.05
+  of the bounds (the tanh saturated).
 
 Example:
     >>> import pmdc  # doctest: +SKIP
@@ -55,6 +59,7 @@ from pmdc.delays import parse_delay
 from pmdc.envs.teleop import GAINS, OFFSET, SENT, local_site_of
 from pmdc.experiments.evaluation import Evaluation, evaluate
 from pmdc.experiments.runs import TrainedRun
+from pmdc.learning.sac import SAC
 
 #: A component this close to a bound of ``[-1, 1]`` counts as saturated.
 SATURATION_MARGIN = 0.05
@@ -102,6 +107,7 @@ class CriticState:
         mean_q: the twin critics' mean value over every transition in the replay (NaN for a
             run loaded from its published policy, which keeps no critic or replay).
         implied_return: ``mean reward / (1 - gamma)`` over the same transitions (NaN too).
+        residual: :func:`one_step_residual` of the replay, in reward units (NaN too).
         saturated: the share of the policy's action components within
             :data:`SATURATION_MARGIN` of a bound, over its evaluation.
     """
@@ -109,6 +115,7 @@ class CriticState:
     entropy_coefficient: float
     mean_q: float
     implied_return: float
+    residual: float
     saturated: float
 
 
@@ -225,12 +232,33 @@ def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
     saturated = float(np.mean(np.abs(actions) > 1.0 - SATURATION_MARGIN))
     alpha = agent.log_entropy_coefficient.exp().item()
     if buffer.size == 0:  # a published policy: no replay to value
-        return CriticState(alpha, float("nan"), float("nan"), saturated)
+        return CriticState(alpha, float("nan"), float("nan"), float("nan"), saturated)
     stored = slice(0, buffer.size)
     with torch.no_grad():
         q = agent.q_values(buffer.critic_observations[stored], buffer.actions[stored])
     implied = buffer.rewards[stored].mean().item() / (1.0 - agent.config.gamma)
-    return CriticState(alpha, q.mean().item(), implied, saturated)
+    return CriticState(alpha, q.mean().item(), implied, one_step_residual(agent), saturated)
+
+
+def one_step_residual(agent: SAC, chunk: int = 10_000) -> float:
+    """The critics' mean Bellman residual over the agent's replay, with its deterministic policy.
+
+    ``min Q(c, a) - r - gamma * (1 - terminated) * min Q(c', mu(x'))`` over every stored
+    transition (the critics' observations ``c``, the actor's ``x``; both twins' minimum, as SAC's
+    target takes), in reward units; NaN for an empty replay.
+    """
+    buffer, gamma = agent.buffer, agent.config.gamma
+    if buffer.size == 0:
+        return float("nan")
+    total = 0.0
+    for start in range(0, buffer.size, chunk):
+        part = slice(start, min(start + chunk, buffer.size))
+        q = agent.q_values(buffer.critic_observations[part], buffer.actions[part]).min(0).values
+        next_actions = agent.mean_actions(buffer.next_observations[part])
+        next_q = agent.q_values(buffer.next_critic_observations[part], next_actions).min(0).values
+        target = buffer.rewards[part] + gamma * (1.0 - buffer.terminations[part]) * next_q
+        total += float((q - target).sum())
+    return total / buffer.size
 
 
 def look_inside(

@@ -286,6 +286,14 @@ class SAC:
         return act_batch([self], np.asarray(observation)[None], deterministic)[0]
 
     @torch.no_grad()
+    def mean_actions(self, observations: torch.Tensor) -> torch.Tensor:
+        """The deterministic policy's actions, ``(batch, obs_dim) -> (batch, action_dim)``."""
+        weights, biases = stacked([self.actor])
+        with _autocast(self.config):
+            outputs = mlp_forward(weights, biases, observations[None])
+        return _squashed(outputs, None)[0][0]
+
+    @torch.no_grad()
     def q_values(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The twin critics' values, ``(batch, .) -> (2, batch, 1)``, of critic observations."""
         return _q(stacked([self.critics]), observations[None], actions[None])[0]
