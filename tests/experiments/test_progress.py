@@ -96,6 +96,24 @@ def test_a_runs_recorded_share_of_its_processes_is_its_cost(sweep: Path) -> None
     assert seconds == pytest.approx(30.0 + (1_100 - 220) * 55.0 / 1_100)
 
 
+def test_runs_trained_together_set_the_cost_once_there_are_any(tmp_path: Path) -> None:
+    grid = tiny(methods=("pmdc",), delays=(CELL,), delay_free_reference=False, seeds=3)
+    prepare(grid, tmp_path)
+    alone = {"steps": 1_100, "wall_time": 66.0, "seeds_together": 1}  # 60 ms a seed-step
+    write_run(tmp_path / f"pmdc/{CELL}/seed-0", summary=alone)
+    write_run(tmp_path / f"pmdc/{CELL}/seed-2", metrics_csv=metrics(100, 220))
+    write_run(tmp_path / f"pd/{CELL}/seed-0", summary={"steps": 0, "wall_time": 30.0})
+    for seed in (1, 2):
+        write_run(tmp_path / f"pd/{CELL}/seed-{seed}", summary={"steps": 0, "wall_time": 30.0})
+    left = 1_100 + 1_100 - 220
+    seconds, _ = core_seconds_left(tmp_path, sweep_progress(tmp_path))
+    assert seconds == pytest.approx(left * 0.06)
+    together = {"steps": 1_100, "wall_time": 110.0, "seeds_together": 2, "core_time": 44.0}
+    write_run(tmp_path / f"pmdc/{CELL}/seed-1", summary=together)  # 40 ms a seed-step
+    seconds, _ = core_seconds_left(tmp_path, sweep_progress(tmp_path))
+    assert seconds == pytest.approx((1_100 - 220) * 0.04)
+
+
 @pytest.mark.parametrize(
     ("summary", "finished"),
     [

@@ -6,11 +6,14 @@ is_finished`). An unfinished learned run's steps are those of its last finished 
 that is stopped resumes from its last checkpoint, up to ``checkpoint_every`` steps before.
 
 The compute left is estimated from what the sweep has measured: per method, its finished runs'
-core-seconds per seed-step (their wall time over their steps and the seeds trained with them, one
-core a process), and per reference row its finished runs' wall time. A run part-way is charged
-its steps left at the whole-run average, which its first, random steps make cheaper than the
-learning ones: an underestimate. Methods with unfinished runs but no finished run to measure are
-named and left out of the estimate rather than guessed.
+core-seconds per seed-step (each run's recorded share of its processes' time, or an older run's
+wall time over the seeds trained with it, one core a process), and per reference row its
+finished runs' wall time. Where a method has finished runs trained with other seeds, only those
+count: a sweep that trains seeds together (``pmdc reproduce``'s default) runs its remaining
+cells so, at a cost per seed that the runs it trained one per process overstate. A run part-way
+is charged its steps left at the whole-run average, which its first, random steps make cheaper
+than the learning ones: an underestimate. Methods with unfinished runs but no finished run to
+measure are named and left out of the estimate rather than guessed.
 """
 
 from __future__ import annotations
@@ -108,16 +111,19 @@ def core_seconds_left(
         The estimate, and the rows (methods or reference rows) with unfinished runs but no
         finished run to measure, which it leaves out.
     """
-    costs: dict[str, list[float]] = defaultdict(list)
+    alone: dict[str, list[float]] = defaultdict(list)
+    together: dict[str, list[float]] = defaultdict(list)
     for cell in cells:
         for run in cell.runs:
-            cost = _cost(Path(out) / run, cell.steps_per_run)
-            if cost is not None:
-                costs[cell.row].append(cost)
+            measured = _cost(Path(out) / run, cell.steps_per_run)
+            if measured is not None:
+                cost, with_others = measured
+                (together if with_others else alone)[cell.row].append(cost)
     seconds, unmeasured = 0.0, []
     for cell in (cell for cell in cells if cell.left > 0):
-        if costs[cell.row]:
-            seconds += cell.left * float(np.median(costs[cell.row]))
+        costs = together[cell.row] or alone[cell.row]
+        if costs:
+            seconds += cell.left * float(np.median(costs))
         else:
             unmeasured.append(cell.row)
     return seconds, sorted(set(unmeasured))
@@ -170,10 +176,11 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
     return "\n".join(lines)
 
 
-def _cost(run: Path, steps: int | None) -> float | None:
-    """A finished run's core-seconds per seed-step (learned) or in all (reference row).
+def _cost(run: Path, steps: int | None) -> tuple[float, bool] | None:
+    """A finished run's cost and whether it trained with other seeds.
 
-    ``None`` for a run that is unfinished or whose summary lacks what the cost needs.
+    The cost is core-seconds per seed-step (learned) or in all (reference row); ``None`` for a
+    run that is unfinished or whose summary lacks what the cost needs.
     """
     if not is_finished(run, steps):
         return None
@@ -185,11 +192,11 @@ def _cost(run: Path, steps: int | None) -> float | None:
     if not isinstance(wall_time, int | float) or wall_time < 0:
         return None
     if steps is None:
-        return float(wall_time)
+        return float(wall_time), False
     together = summary.get("seeds_together", 1)  # older runs trained alone
     if not (isinstance(together, int) and together >= 1):
         return None
-    return core_seconds(summary) / summary["steps"]  # is_finished: steps >= 1
+    return core_seconds(summary) / summary["steps"], together > 1  # is_finished: steps >= 1
 
 
 def _steps_so_far(run: Path) -> int:
