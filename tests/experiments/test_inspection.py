@@ -20,6 +20,7 @@ from pmdc.experiments.inspection import (
 from pmdc.experiments.rundir import CHECKPOINT, POLICY, SUMMARY, read_json
 from pmdc.experiments.runs import policy_of
 from pmdc.experiments.train import RunConfig, train
+from pmdc.learning.sac import SAC, SACConfig
 from tests.learning.test_sac import bandit_agent
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
@@ -212,11 +213,28 @@ def test_a_published_run_is_looked_inside_alike_but_for_its_critic(
 def test_critics_that_fit_their_targets_leave_no_one_step_residual() -> None:
     # One-step episodes (terminal): the target is the reward alone, which training fits.
     agent = bandit_agent()
-    before = abs(one_step_residual(agent))
+    buffer = agent.buffer
+    q = agent.q_values(buffer.observations, buffer.actions).mean(0)[: buffer.size]
+    by_hand = float((q - buffer.rewards[: buffer.size]).mean())  # the twins' mean less r
+    before = one_step_residual(agent, chunk=128)
+    assert before == pytest.approx(by_hand, rel=1e-4) and abs(before) > 0.05
     for _ in range(1_500):
         agent.update()
-    after = abs(one_step_residual(agent))
-    assert before > 0.05 and after < 0.2 * before
-    buffer = agent.buffer  # what the residual is here: min Q(c, a) - r
-    q = agent.q_values(buffer.observations, buffer.actions).min(0).values[: buffer.size]
-    assert after == pytest.approx(abs(float((q - buffer.rewards[: buffer.size]).mean())), rel=1e-4)
+    assert abs(one_step_residual(agent)) < 0.2 * abs(before)
+
+
+def test_the_residual_bootstraps_from_the_critics_next_observations() -> None:
+    config = SACConfig(hidden=(32, 32), learning_starts=0, batch_size=64, gamma=0.5)
+    agent = SAC(2, 1, config, seed=0, critic_dim=3)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        critic, next_critic = rng.normal(size=3), rng.normal(size=3)
+        x, next_x, a = rng.normal(size=2), rng.normal(size=2), rng.uniform(-1, 1, 1)
+        agent.buffer.add(x, a, -float(critic[0] ** 2), next_x, False, critic, next_critic)
+    before = one_step_residual(agent)
+    for _ in range(1_500):
+        agent.update()
+    fitted = one_step_residual(agent)
+    assert abs(fitted) < 0.2 * abs(before)
+    agent.buffer.next_critic_observations[:300] += 3.0  # other next states: other targets
+    assert abs(one_step_residual(agent) - fitted) > 5 * abs(fitted)

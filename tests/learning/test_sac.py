@@ -40,11 +40,12 @@ def test_sac_learns_the_best_action_of_a_bandit(bf16: bool) -> None:
     assert before > 0.3 and after < 0.15  # the entropy bonus keeps it a little short of 0.5
 
 
-def test_bf16_runs_the_matrix_products_in_bfloat16() -> None:
+def test_bf16_changes_the_arithmetic_and_keeps_the_parameters_in_fp32() -> None:
     fp32 = bandit_agent()
     bf16 = bandit_agent(config=dataclasses.replace(SMALL, bf16=True))
     assert [fp32.update() for _ in range(3)] != [bf16.update() for _ in range(3)]
-    assert all(p.dtype == torch.float32 for p in bf16.actor.parameters())  # kept in fp32
+    networks = (bf16.actor, bf16.critics, bf16.target_critics)
+    assert all(p.dtype == torch.float32 for net in networks for p in net.parameters())
 
 
 def test_the_target_critics_follow_by_tau() -> None:

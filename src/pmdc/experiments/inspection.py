@@ -31,12 +31,11 @@ PMDC ensemble frozen):
   on the replay's transitions against the return their rewards imply, ``mean reward /
   (1 - gamma)`` (what the critic would hold with the entropy bonus gone, for a policy as good
   as the replay's average behaviour: a policy better than its early transitions is valued above
-  it without error); whether the critics fit their own targets, the mean one-step residual
-  ``min Q(c, a) - r - gamma * min Q(c', mu(x'))`` over the replay with the deterministic
-  policy ``mu`` (:func:`one_step_residual`: near 0 for critics that do, up to the entropy
-  bonus's share, which ``mu`` leaves out; the mean value's gap to the implied return is then
-  the replay's, not the critics'); and the share of the policy's action components within 0.05
-  of the bounds (the tanh saturated).
+  it without error); whether the critics fit their own targets: their mean error against
+  SAC's training target over the replay (:func:`one_step_residual`: the target critics, a
+  sampled next action and its entropy bonus, as in training; near 0 when they do, so that a
+  gap between the mean value and the implied return is not their fitting error); and the
+  share of the policy's action components within 0.05 of the bounds (the tanh saturated).
 
 Example:
     >>> import pmdc  # doctest: +SKIP
@@ -241,24 +240,21 @@ def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
 
 
 def one_step_residual(agent: SAC, chunk: int = 10_000) -> float:
-    """The critics' mean Bellman residual over the agent's replay, with its deterministic policy.
+    """The critics' mean error against their own training target over the agent's replay.
 
-    ``min Q(c, a) - r - gamma * (1 - terminated) * min Q(c', mu(x'))`` over every stored
-    transition (the critics' observations ``c``, the actor's ``x``; both twins' minimum, as SAC's
-    target takes), in reward units; NaN for an empty replay.
+    :meth:`~pmdc.learning.sac.SAC.bellman_residuals` of every stored transition, in reward
+    units; NaN for an empty replay. Near 0 for critics that fit their targets on average (a
+    signed mean: errors of both signs cancel).
     """
-    buffer, gamma = agent.buffer, agent.config.gamma
-    if buffer.size == 0:
+    size = agent.buffer.size
+    if size == 0:
         return float("nan")
-    total = 0.0
-    for start in range(0, buffer.size, chunk):
-        part = slice(start, min(start + chunk, buffer.size))
-        q = agent.q_values(buffer.critic_observations[part], buffer.actions[part]).min(0).values
-        next_actions = agent.mean_actions(buffer.next_observations[part])
-        next_q = agent.q_values(buffer.next_critic_observations[part], next_actions).min(0).values
-        target = buffer.rewards[part] + gamma * (1.0 - buffer.terminations[part]) * next_q
-        total += float((q - target).sum())
-    return total / buffer.size
+    generator = torch.Generator().manual_seed(0)
+    parts = [
+        agent.bellman_residuals(slice(start, min(start + chunk, size)), generator).sum()
+        for start in range(0, size, chunk)
+    ]
+    return float(sum(parts)) / size
 
 
 def look_inside(

@@ -8,12 +8,13 @@ that is stopped resumes from its last checkpoint, up to ``checkpoint_every`` ste
 The compute left is estimated from what the sweep has measured: per method, its finished runs'
 core-seconds per seed-step (each run's recorded share of its processes' time, or an older run's
 wall time over the seeds trained with it, one core a process), and per reference row its
-finished runs' wall time. Where a method has finished runs trained with other seeds, only those
-count: a sweep that trains seeds together (``pmdc reproduce``'s default) runs its remaining
-cells so, at a cost per seed that the runs it trained one per process overstate. A run part-way
-is charged its steps left at the whole-run average, which its first, random steps make cheaper
-than the learning ones: an underestimate. Methods with unfinished runs but no finished run to
-measure are named and left out of the estimate rather than guessed.
+finished runs' wall time. Where a method has finished runs trained with other seeds (whose last
+process held others: ``seeds_together`` > 1), only those count: a sweep that trains seeds
+together (``pmdc reproduce``'s default) runs its remaining cells so, at a cost per seed that the
+runs it trained one per process overstate. A run part-way is charged its steps left at the
+whole-run average, which its first, random steps make cheaper than the learning ones: an
+underestimate. Methods with unfinished runs but no finished run to measure are named and left
+out of the estimate rather than guessed.
 """
 
 from __future__ import annotations

@@ -286,12 +286,37 @@ class SAC:
         return act_batch([self], np.asarray(observation)[None], deterministic)[0]
 
     @torch.no_grad()
-    def mean_actions(self, observations: torch.Tensor) -> torch.Tensor:
-        """The deterministic policy's actions, ``(batch, obs_dim) -> (batch, action_dim)``."""
-        weights, biases = stacked([self.actor])
+    def bellman_residuals(
+        self, stored: slice, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """The critics' errors against their own training target on replay rows ``stored``.
+
+        ``mean_i Q_i(c, a) - y`` with :func:`update_batch`'s target ``y = r + gamma (1 - d)
+        (min_j Q'_j(c', a') - alpha log pi(a' | x'))``, ``a' ~ pi(x')`` drawn from ``generator``
+        (default: a fresh one, seed 0, so that the learner's own stream stays untouched):
+        ``(rows, 1)``. The twins are averaged at ``(c, a)``, each being trained on its own.
+        """
+        generator = generator or torch.Generator().manual_seed(0)
+        buffer = self.buffer
+        next_obs, next_critic_obs = (
+            buffer.next_observations[stored],
+            buffer.next_critic_observations[stored],
+        )
+        noise = torch.randn((1, len(next_obs), self.action_dim), generator=generator)
+        alpha = self.log_entropy_coefficient.exp()
         with _autocast(self.config):
-            outputs = mlp_forward(weights, biases, observations[None])
-        return _squashed(outputs, None)[0][0]
+            next_actions, next_log_prob = _squashed(
+                mlp_forward(*stacked([self.actor]), next_obs[None]), noise
+            )
+            next_q = _q(stacked([self.target_critics]), next_critic_obs[None], next_actions)
+            soft_value = next_q[0].min(dim=0).values - alpha * next_log_prob[0]
+            kept = 1.0 - buffer.terminations[stored]
+            target = buffer.rewards[stored] + self.config.gamma * kept * soft_value
+            q = _q(
+                stacked([self.critics]), buffer.critic_observations[stored][None],
+                buffer.actions[stored][None],
+            )  # fmt: skip
+        return q[0].mean(dim=0) - target
 
     @torch.no_grad()
     def q_values(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
