@@ -148,6 +148,12 @@ def main() -> None:
                         tuned = tuple(args.tuned_pd) if args.tuned_pd else tuned_pd(row)
                     rows[name] = figures(directory, args.episodes, tuned)
                     print(name, json.dumps(rows[name]), flush=True)
+                    if not (directory / CHECKPOINT).is_file():
+                        print(
+                            f"  {name} has no checkpoint (restored from published files?): "
+                            "its critic's figures are NaN",
+                            flush=True,
+                        )
     if not rows:
         parser.error(f"no learned run of {str(args.sweep)!r} to look at")
     args.out.parent.mkdir(parents=True, exist_ok=True)
