@@ -297,26 +297,16 @@ class SAC:
         ``(rows, 1)``. The twins are averaged at ``(c, a)``, each being trained on its own.
         """
         generator = generator or torch.Generator().manual_seed(0)
-        buffer = self.buffer
-        next_obs, next_critic_obs = (
-            buffer.next_observations[stored],
-            buffer.next_critic_observations[stored],
-        )
-        noise = torch.randn((1, len(next_obs), self.action_dim), generator=generator)
-        alpha = self.log_entropy_coefficient.exp()
+        rows = Batch(*(getattr(self.buffer, name)[stored][None] for name in _COLUMNS))
+        noise = torch.randn((1, rows.observations.shape[1], self.action_dim), generator=generator)
+        alpha = self.log_entropy_coefficient.detach().exp()[:, None, None]
         with _autocast(self.config):
-            next_actions, next_log_prob = _squashed(
-                mlp_forward(*stacked([self.actor]), next_obs[None]), noise
-            )
-            next_q = _q(stacked([self.target_critics]), next_critic_obs[None], next_actions)
-            soft_value = next_q[0].min(dim=0).values - alpha * next_log_prob[0]
-            kept = 1.0 - buffer.terminations[stored]
-            target = buffer.rewards[stored] + self.config.gamma * kept * soft_value
-            q = _q(
-                stacked([self.critics]), buffer.critic_observations[stored][None],
-                buffer.actions[stored][None],
+            target = _bellman_target(
+                stacked([self.actor]), stacked([self.target_critics]), rows, alpha, noise,
+                self.config.gamma,
             )  # fmt: skip
-        return q[0].mean(dim=0) - target
+            q = _q(stacked([self.critics]), rows.critic_observations, rows.actions)
+        return (q[0].mean(dim=0) - target[0]).float()
 
     @torch.no_grad()
     def q_values(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -424,6 +414,25 @@ def _q(
     return mlp_forward(*critics, twice).float().view(seeds, 2, batch, 1)
 
 
+def _bellman_target(
+    actors: tuple[list[torch.Tensor], list[torch.Tensor]],
+    target_critics: tuple[list[torch.Tensor], list[torch.Tensor]],
+    rows: Batch,
+    alpha: torch.Tensor,
+    noise: torch.Tensor,
+    gamma: float,
+) -> torch.Tensor:
+    """SAC's critic target ``r + gamma (1 - d) (min_j Q'_j(c', a') - alpha log pi(a' | x'))``.
+
+    ``a' ~ pi(x')`` by the reparameterisation ``noise``; every column of ``rows`` and ``noise``
+    is ``(seeds, batch, .)``, ``alpha`` ``(seeds, 1, 1)``; the target ``(seeds, batch, 1)``.
+    """
+    next_actions, next_log_prob = _squashed(mlp_forward(*actors, rows.next_observations), noise)
+    next_q = _q(target_critics, rows.next_critic_observations, next_actions)
+    soft_value = next_q.min(dim=1).values - alpha * next_log_prob
+    return rows.rewards + gamma * (1.0 - rows.terminations) * soft_value
+
+
 def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
     """One gradient step of every learner on its own minibatch, as one batched computation.
 
@@ -438,19 +447,16 @@ def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
     stacked_columns = [torch.stack(part) for part in columns]
     obs, actions, rewards, next_obs, terminations = stacked_columns[:5]
     critic_obs, next_critic_obs = stacked_columns[5:] or (obs, next_obs)
+    rows = Batch(obs, actions, rewards, next_obs, terminations, critic_obs, next_critic_obs)
     log_alpha = torch.stack([agent.log_entropy_coefficient for agent in agents])[:, :, None]
     alpha = log_alpha.detach().exp()  # (seeds, 1, 1)
     actors = stacked([agent.actor for agent in agents])
     critic_nets = [agent.critics for agent in agents]
     with _autocast(config):
         with torch.no_grad():
-            next_actions, next_log_prob = _squashed(
-                mlp_forward(*actors, next_obs), _noise(agents, config.batch_size)
-            )
             targets = stacked([agent.target_critics for agent in agents])
-            next_q = _q(targets, next_critic_obs, next_actions)
-            soft_value = next_q.min(dim=1).values - alpha * next_log_prob
-            target = rewards + config.gamma * (1.0 - terminations) * soft_value
+            noise = _noise(agents, config.batch_size)
+            target = _bellman_target(actors, targets, rows, alpha, noise, config.gamma)
         q = _q(stacked(critic_nets), critic_obs, actions)
         critic_loss = 0.5 * functional.mse_loss(q, target[:, None].expand_as(q), reduction="none")
         critic_loss = critic_loss.mean(dim=(2, 3)).sum(dim=1)  # SB3: half the sum over critics
