@@ -23,6 +23,7 @@ from pmdc.experiments.baseline import (
     tune_fixed_gains,
 )
 from pmdc.experiments.blocks import blocks, blocks_of, copy_blocks, unqualified
+from pmdc.experiments.deadline import TIME_FORMS, parse_until
 from pmdc.experiments.grids import GRIDS, Grid, load_grid
 from pmdc.experiments.lockstep import SeedFailures
 from pmdc.experiments.progress import describe as describe_progress
@@ -294,6 +295,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="override the grid's steps per run (and turn its extension rule off)",
     )
     reproduce.add_argument(
+        "--until",
+        default=None,
+        metavar="TIME",
+        help="start only what the sweep's measured costs say will end before TIME: "
+        f"{TIME_FORMS}; the rest waits for the next run of the command",
+    )
+    reproduce.add_argument(
         "--report",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -472,8 +480,9 @@ def _reproduce(args: argparse.Namespace) -> int:
     def progress(outcome: Outcome) -> None:
         detail = f" in {outcome.seconds:.0f} s" if outcome.status == "done" else ""
         detail += f": {outcome.error}" if outcome.error else ""
-        print(f"{outcome.status:>7} {outcome.name}{detail}", flush=True)
+        print(f"{outcome.status:>8} {outcome.name}{detail}", flush=True)
 
+    until = parse_until(args.until) if args.until is not None else None
     try:
         outcomes = run_sweep(
             grid,
@@ -489,12 +498,20 @@ def _reproduce(args: argparse.Namespace) -> int:
                 f"runs go on to {grid.extend_steps}",
                 flush=True,
             ),
+            until=until,
         )
     except KeyboardInterrupt as stop:
         print("pmdc reproduce: interrupted; rerun the same command to continue", file=sys.stderr)
         return getattr(stop, "exit_status", 130)
     failed = [outcome.name for outcome in outcomes if outcome.status == "failed"]
-    print(f"{len(outcomes) - len(failed)} of {len(outcomes)} runs finished in {args.out}")
+    deferred = [outcome.name for outcome in outcomes if outcome.status == "deferred"]
+    finished = len(outcomes) - len(failed) - len(deferred)
+    print(f"{finished} of {len(outcomes)} runs finished in {args.out}")
+    if deferred:
+        print(
+            f"{len(deferred)} runs not begun: they would not end before {args.until} at the "
+            "sweep's measured costs; rerun to go on"
+        )
     if args.report:
         print(f"report: {write_report(args.out)}")
     if failed:

@@ -5,13 +5,10 @@ while the sweep runs. A run is finished as the sweep counts it (:func:`~pmdc.exp
 is_finished`). An unfinished learned run's steps are those of its last finished episode; a run
 that is stopped resumes from its last checkpoint, up to ``checkpoint_every`` steps before.
 
-The compute left is estimated from what the sweep has measured: per method, its finished runs'
-core-seconds per seed-step (each run's recorded share of its processes' time, or an older run's
-wall time over the seeds trained with it, one core a process), and per reference row its
-finished runs' wall time. Where a method has finished runs trained with other seeds (whose last
-process held others: ``seeds_together`` > 1), only those count: a sweep that trains seeds
-together (``pmdc reproduce``'s default) runs its remaining cells so, at a cost per seed that the
-runs it trained one per process overstate. A run part-way is charged its steps left at the
+The compute left is estimated from what the sweep has measured (:mod:`pmdc.experiments.costs`):
+per method, its finished runs' core-seconds per seed-step, those of seeds trained together
+where it has any (``pmdc reproduce`` trains its remaining cells so), and per reference row its
+finished runs' wall time. A run part-way is charged its steps left at the
 whole-run average, which its first, random steps make cheaper than the learning ones: an
 underestimate. Methods with unfinished runs but no finished run to measure are named and left
 out of the estimate rather than guessed.
@@ -19,25 +16,15 @@ out of the estimate rather than guessed.
 
 from __future__ import annotations
 
-import csv
 import os
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
+from pmdc.experiments.costs import MeasuredCosts, steps_so_far
 from pmdc.experiments.extension import extended
 from pmdc.experiments.grids import Job
-from pmdc.experiments.rundir import (
-    METRICS,
-    SUMMARY,
-    checked_directory,
-    core_seconds,
-    is_finished,
-    read_json,
-    read_metrics,
-)
+from pmdc.experiments.rundir import checked_directory, is_finished
 from pmdc.experiments.sweep import load_sweep
 from pmdc.validation import check_integer
 
@@ -95,7 +82,7 @@ def sweep_progress(out: str | os.PathLike[str]) -> list[CellProgress]:
         done = 0
         if steps is not None:
             done = sum(
-                steps if whole else min(_steps_so_far(out / job.name), steps)
+                steps if whole else min(steps_so_far(out / job.name), steps)
                 for job, whole in zip(jobs, finished, strict=True)
             )
         names = tuple(job.name for job in jobs)
@@ -112,19 +99,14 @@ def core_seconds_left(
         The estimate, and the rows (methods or reference rows) with unfinished runs but no
         finished run to measure, which it leaves out.
     """
-    alone: dict[str, list[float]] = defaultdict(list)
-    together: dict[str, list[float]] = defaultdict(list)
-    for cell in cells:
-        for run in cell.runs:
-            measured = _cost(Path(out) / run, cell.steps_per_run)
-            if measured is not None:
-                cost, with_others = measured
-                (together if with_others else alone)[cell.row].append(cost)
+    costs = MeasuredCosts.of(
+        Path(out), ((run, cell.steps_per_run) for cell in cells for run in cell.runs)
+    )
     seconds, unmeasured = 0.0, []
     for cell in (cell for cell in cells if cell.left > 0):
-        costs = together[cell.row] or alone[cell.row]
-        if costs:
-            seconds += cell.left * float(np.median(costs))
+        cost = costs.median(cell.row)
+        if cost is not None:
+            seconds += cell.left * cost
         else:
             unmeasured.append(cell.row)
     return seconds, sorted(set(unmeasured))
@@ -175,35 +157,3 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
             left += f", not counting {', '.join(unmeasured)} (no finished run yet)"
     lines.append(f"{finished} of {runs} runs finished; {left}")
     return "\n".join(lines)
-
-
-def _cost(run: Path, steps: int | None) -> tuple[float, bool] | None:
-    """A finished run's cost and whether it trained with other seeds.
-
-    The cost is core-seconds per seed-step (learned) or in all (reference row); ``None`` for a
-    run that is unfinished or whose summary lacks what the cost needs.
-    """
-    if not is_finished(run, steps):
-        return None
-    try:
-        summary = read_json(run / SUMMARY)
-    except (OSError, ValueError):
-        return None
-    wall_time = summary.get("wall_time") if isinstance(summary, dict) else None
-    if not isinstance(wall_time, int | float) or wall_time < 0:
-        return None
-    if steps is None:
-        return float(wall_time), False
-    together = summary.get("seeds_together", 1)  # older runs trained alone
-    if not (isinstance(together, int) and together >= 1):
-        return None
-    return core_seconds(summary) / summary["steps"], together > 1  # is_finished: steps >= 1
-
-
-def _steps_so_far(run: Path) -> int:
-    """An unfinished learned run's steps at its last finished episode (0 before the first)."""
-    try:
-        rows = read_metrics(run / METRICS)  # whole rows: one being written is left out
-        return int(rows[-1]["env_steps"]) if rows else 0
-    except (OSError, UnicodeDecodeError, csv.Error, KeyError, ValueError):
-        return 0

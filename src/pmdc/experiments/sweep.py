@@ -31,10 +31,12 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 from pmdc.experiments.baseline import run_fixed_gains
+from pmdc.experiments.deadline import Deadline
 from pmdc.experiments.extension import cell_of, extended
 from pmdc.experiments.forecasting import ForecastPDRunConfig, run_forecast_pd
 from pmdc.experiments.grids import (
@@ -62,7 +64,11 @@ PAPER_DELAYS = ("paper-90-130", "paper-170-210", "paper-250-290")
 
 @dataclass(frozen=True)
 class Outcome:
-    """What became of a job: ``done`` (run now), ``skipped`` (finished before) or ``failed``."""
+    """What became of a job.
+
+    ``done`` (run now), ``skipped`` (finished before), ``failed``, or ``deferred`` (not begun:
+    it would not have ended before the sweep's deadline).
+    """
 
     name: str
     status: str
@@ -323,6 +329,7 @@ def run_sweep(
     seeds_per_process: int | None = None,
     on_outcome: Callable[[Outcome], None] | None = None,
     on_extend: Callable[[str], None] | None = None,
+    until: datetime | None = None,
 ) -> list[Outcome]:
     """Run every unfinished job of ``grid`` into the sweep directory ``out``.
 
@@ -340,12 +347,16 @@ def run_sweep(
         on_outcome: called as each job ends.
         on_extend: called with a cell's name (``<method>/<delay>``) when the extension rule
             gives it the grid's ``extend_steps`` (:mod:`pmdc.experiments.extension`).
+        until: start only the packs that the sweep's measured costs say will end before this
+            time (:mod:`pmdc.experiments.deadline`; ``local`` only); the others are
+            ``deferred``, for the next run of the sweep.
 
     Returns:
         The outcome of every job, in the grid's order.
 
     Raises:
-        ValueError: for a bad backend, worker count or sweep directory, before any job runs.
+        ValueError: for a bad backend, worker count, deadline or sweep directory, before any
+            job runs.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
@@ -357,6 +368,10 @@ def run_sweep(
         check_integer("seeds_per_process", seeds_per_process, minimum=1)
     if address is not None and backend != "ray":
         raise ValueError(f"address is for the ray backend only, got backend {backend!r}")
+    if until is not None and backend != "local":
+        raise ValueError(f"until is for the local backend only, got backend {backend!r}")
+    if until is not None and until.timestamp() <= time.time():
+        raise ValueError(f"until must be a time to come, got {until.isoformat(timespec='minutes')}")
     if backend == "ray":
         try:
             import ray  # noqa: F401
@@ -388,6 +403,7 @@ def run_sweep(
             seeds_per_process,
             on_outcome,
             extend,
+            until,
         )
 
 
@@ -415,12 +431,14 @@ def _run_jobs(
     seeds_per_process: int | None,
     on_outcome: Callable[[Outcome], None] | None,
     extend: Callable[[list[Job]], list[Job]] = lambda cell: [],
+    until: datetime | None = None,
 ) -> list[Outcome]:
     """Run the unfinished ``jobs`` on ``backend``, in packs; every job's outcome, in order.
 
     ``extend`` is given a learned cell's jobs when none of them is queued or running (first
     every cell, then a cell as its last job ends): the jobs it returns, the cell's with more
-    steps, run next, and their outcomes replace the earlier ones.
+    steps, run next, and their outcomes replace the earlier ones. With ``until``, the packs
+    start as they fit before it (:class:`~pmdc.experiments.deadline.Deadline`).
     """
     report = on_outcome or (lambda outcome: None)
     current = {job.name: job for job in jobs}
@@ -452,7 +470,8 @@ def _run_jobs(
         runner = _run_ray
     queue = pack_jobs(in_grid_order(pending, list(current.values())), slots, seeds_per_process)
     waiting = {job.name for job in pending}
-    for outcome in runner(queue, root, workers, address):
+    take = _first if until is None else Deadline(until, root, list(current.values())).take
+    for outcome in runner(queue, root, workers, address, take):
         outcomes[outcome.name] = outcome
         report(outcome)
         waiting.discard(outcome.name)
@@ -461,7 +480,15 @@ def _run_jobs(
             more = longer(cell)
             waiting.update(job.name for job in more)
             queue[:0] = pack_jobs(more, slots, seeds_per_process)  # the runner takes them next
+    outcomes.update((name, Outcome(name, "deferred")) for name in waiting)
+    for name in sorted(waiting):
+        report(outcomes[name])
     return [outcomes[job.name] for job in jobs]
+
+
+def _first(queue: list[list[Job]]) -> list[Job] | None:
+    """The queue's next pack, taken from it; ``None`` once it is empty."""
+    return queue.pop(0) if queue else None
 
 
 def _watch_lifeline(lifeline: Any) -> None:
@@ -514,11 +541,17 @@ def _terminate_on_sigterm() -> Iterator[None]:
 
 
 def _run_local(
-    queue: list[list[Job]], root: str, workers: int | None, address: str | None
+    queue: list[list[Job]],
+    root: str,
+    workers: int | None,
+    address: str | None,
+    take: Callable[[list[list[Job]]], list[Job] | None],
 ) -> Iterator[Outcome]:
     """One process per pack of ``queue``, ``workers`` at a time; on an interrupt, all stopped.
 
-    Packs put in ``queue`` meanwhile run too. Each worker sends its outcomes through a pipe of
+    ``take`` removes the next pack to start from ``queue`` (``None``: none now); when none is
+    running and it gives none, the packs left stay in ``queue``. Packs put in ``queue``
+    meanwhile run too. Each worker sends its outcomes through a pipe of
     its own; a worker that ends without them (killed, out of memory) failed its jobs, recorded
     in their runs' ``error.txt``.
     """
@@ -542,9 +575,8 @@ def _run_local(
     running: dict[Any, tuple[list[Job], Any, Any]] = {}  # sentinel -> (pack, process, pipe)
     with _terminate_on_sigterm():
         try:
-            while queue or running:
-                while queue and len(running) < limit:
-                    pack = queue.pop(0)
+            while True:
+                while len(running) < limit and (pack := take(queue)) is not None:
                     reader, writer = context.Pipe(duplex=False)
                     process = context.Process(
                         target=_local_worker, args=(pack, root, writer, lifeline), daemon=True
@@ -552,6 +584,8 @@ def _run_local(
                     process.start()
                     writer.close()
                     running[process.sentinel] = (pack, process, reader)
+                if not running:
+                    break
                 ready = multiprocessing.connection.wait(list(running))
                 for sentinel in ready:
                     pack, process, reader = running.pop(sentinel)
@@ -588,7 +622,11 @@ def _outcomes_of(pack: list[Job], process: Any, reader: Any, root: str) -> list[
 
 
 def _run_ray(
-    queue: list[list[Job]], root: str, workers: int | None, address: str | None
+    queue: list[list[Job]],
+    root: str,
+    workers: int | None,
+    address: str | None,
+    take: Callable[[list[list[Job]]], list[Job] | None],
 ) -> Iterator[Outcome]:
     """Each pack of ``queue`` a Ray task of one CPU; results land under ``root`` (shared).
 
@@ -606,9 +644,8 @@ def _run_ray(
     running = dict[Any, list[Job]]()
     try:
         while queue or running:
-            while queue and (workers is None or len(running) < workers):  # Ray queues the rest
-                pack = queue.pop(0)
-                running[task.remote(pack, root)] = pack
+            while (workers is None or len(running) < workers) and (pack := take(queue)):
+                running[task.remote(pack, root)] = pack  # (without workers, Ray queues them)
             ready, _ = ray.wait(list(running), num_returns=1)
             pack = running.pop(ready[0])
             try:

@@ -1,0 +1,109 @@
+"""What a sweep's runs have cost, measured from their files, and what its unfinished ones will.
+
+A finished learned run costs core-seconds per seed-step: its recorded share of its processes'
+time (:func:`~pmdc.experiments.rundir.core_seconds`) over its steps. A finished reference row
+costs its wall time. Where a row has finished runs trained with other seeds (``seeds_together``
+> 1), those give the cost of seeds trained together (``pmdc reproduce``'s default), which the
+runs trained one per process overstate; the others give the cost of a seed alone. An
+unfinished learned run has the steps of its last finished episode (``metrics.csv``); it resumes
+from its last checkpoint, up to ``checkpoint_every`` steps before.
+
+Read by :mod:`pmdc.experiments.progress` (the compute a sweep has left) and
+:mod:`pmdc.experiments.deadline` (which packs fit before a time).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pmdc.experiments.rundir import (
+    METRICS,
+    SUMMARY,
+    core_seconds,
+    is_finished,
+    read_json,
+    read_metrics,
+)
+
+
+@dataclass
+class MeasuredCosts:
+    """Each row's finished runs' costs (a row: a learned method or a reference row).
+
+    Attributes:
+        together: per row, the costs of its finished runs trained with other seeds.
+        alone: per row, those of its finished runs trained one per process.
+    """
+
+    together: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    alone: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+
+    @classmethod
+    def of(cls, root: Path, runs: Iterable[tuple[str, int | None]]) -> MeasuredCosts:
+        """The costs of the finished ones of ``runs``.
+
+        Args:
+            root: the sweep directory.
+            runs: each ``(name, steps)``: the run ``<row>/<delay>/seed-<s>`` under ``root`` and
+                the steps it is to have (``None`` for a reference row).
+        """
+        costs = cls()
+        for name, steps in runs:
+            measured = run_cost(root / name, steps)
+            if measured is not None:
+                cost, with_others = measured
+                (costs.together if with_others else costs.alone)[row_of(name)].append(cost)
+        return costs
+
+    def median(self, row: str, *, together: bool = True) -> float | None:
+        """The row's median cost; ``None`` if it has no finished run.
+
+        Of its seeds trained together if ``together`` and it has such runs, else of its seeds
+        alone; without ``together``, the other way round.
+        """
+        first, second = (self.together, self.alone) if together else (self.alone, self.together)
+        costs = first.get(row) or second.get(row)
+        return float(np.median(costs)) if costs else None
+
+
+def row_of(name: str) -> str:
+    """The row of the run ``<row>/<delay>/seed-<s>``."""
+    return name.split("/")[0]
+
+
+def run_cost(run: Path, steps: int | None) -> tuple[float, bool] | None:
+    """A finished run's cost and whether it trained with other seeds.
+
+    The cost is core-seconds per seed-step (learned) or in all (reference row); ``None`` for a
+    run that is unfinished or whose summary lacks what the cost needs.
+    """
+    if not is_finished(run, steps):
+        return None
+    try:
+        summary = read_json(run / SUMMARY)
+    except (OSError, ValueError):
+        return None
+    wall_time = summary.get("wall_time") if isinstance(summary, dict) else None
+    if not isinstance(wall_time, int | float) or wall_time < 0:
+        return None
+    if steps is None:
+        return float(wall_time), False
+    together = summary.get("seeds_together", 1)  # older runs trained alone
+    if not (isinstance(together, int) and together >= 1):
+        return None
+    return core_seconds(summary) / summary["steps"], together > 1  # is_finished: steps >= 1
+
+
+def steps_so_far(run: Path) -> int:
+    """An unfinished learned run's steps at its last finished episode (0 before the first)."""
+    try:
+        rows = read_metrics(run / METRICS)  # whole rows: one being written is left out
+        return int(rows[-1]["env_steps"]) if rows else 0
+    except (OSError, UnicodeDecodeError, csv.Error, KeyError, ValueError):
+        return 0
