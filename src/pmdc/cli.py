@@ -483,6 +483,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         print(f"{outcome.status:>8} {outcome.name}{detail}", flush=True)
 
     until = parse_until(args.until) if args.until is not None else None
+    if until is not None:
+        print(f"starting only what ends before {until:%Y-%m-%d %H:%M %Z}", flush=True)
     try:
         outcomes = run_sweep(
             grid,

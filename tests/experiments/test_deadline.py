@@ -22,7 +22,9 @@ NOW = datetime(2026, 12, 23, 18, 30, tzinfo=UTC)
 
 def test_a_time_of_day_is_its_next_occurrence() -> None:
     assert parse_until("20:45", NOW) == NOW.replace(hour=20, minute=45)
-    assert parse_until("08:00", NOW) == NOW.replace(day=24, hour=8, minute=0)
+    assert parse_until("7:05", NOW) == NOW.replace(day=24, hour=7, minute=5)
+    local = parse_until("12:00")  # this machine's zone, at its offset on that day
+    assert local.tzinfo is not None and (local.hour, local.minute) == (12, 0)
 
 
 def test_a_date_and_time_is_taken_as_given() -> None:
@@ -36,6 +38,8 @@ def test_a_date_and_time_is_taken_as_given() -> None:
     [
         ("tonight", "until must be HH:MM"),
         ("25:00", "until must be HH:MM"),
+        ("12:60", "until must be HH:MM"),
+        ("2026-12-24", "until must be HH:MM"),  # a date alone: no time to stop at
         ("2026-12-23T18:00+00:00", "until must be a time to come, got '2026-12-23T18:00+00:00'"),
     ],
 )
@@ -77,11 +81,18 @@ def test_a_packs_time_is_its_steps_left_at_its_rows_measured_cost(sweep: Path) -
     # Two seeds together: SAC has no such run, so at its seed alone's cost.
     assert deadline.seconds(sac, costs) == pytest.approx(2 * 1_100 * 0.02)
     pmdc = jobs_of(("pmdc",))[2:]
-    write_run(sweep / pmdc[0].name, metrics_csv=metrics(100, 300))
+    write_run(sweep / pmdc[0].name, metrics_csv=metrics(300, 560, 700))
     assert deadline.seconds(pmdc, costs) == pytest.approx(1_100 * 0.04)  # no checkpoint: all
     (sweep / pmdc[0].name / CHECKPOINT).parent.mkdir()
     (sweep / pmdc[0].name / CHECKPOINT).write_bytes(b"")
-    assert deadline.seconds(pmdc, costs) == pytest.approx(800 * 0.04)  # from its episode's end
+    # From its checkpoint: the first episode's end past 550 steps (checkpoint_every).
+    assert deadline.seconds(pmdc, costs) == pytest.approx((1_100 - 560) * 0.04)
+    write_run(sweep / pmdc[0].name, metrics_csv=metrics(300, 500))
+    assert deadline.seconds(pmdc, costs) == pytest.approx(1_100 * 0.04)  # before the first one
+    # Finished at fewer steps than the grid gives it now: from its final checkpoint.
+    write_run(sweep / pmdc[0].name, summary={"steps": 800, "wall_time": 32.0})
+    write_run(sweep / pmdc[0].name, metrics_csv=metrics(300, 560, 800))
+    assert deadline.seconds(pmdc, costs) == pytest.approx(300 * 0.04)
     pd = jobs_of(("pd",))[1:2]
     assert deadline.seconds(pd, costs) == pytest.approx(30.0)
 
@@ -115,6 +126,26 @@ def test_the_first_pack_that_fits_starts_and_one_that_fits_in_part_is_split(swee
     assert names(deadline_in(35, sweep).take(queue)) == [f"pd/{CELL}/seed-1"]
     assert deadline_in(10, sweep).take(queue) is None
     assert [pack[0].name for pack in queue] == [f"pmdc/{CELL}/seed-2", f"pd/{CELL}/seed-2"]
+
+
+def test_a_split_pack_starts_the_seeds_furthest_on(sweep: Path) -> None:
+    job = {job.name: job for job in jobs_of()}
+    for seed, ends in ((1, (100,)), (2, (300, 560, 1_000))):
+        run = sweep / f"sac/{CELL}/seed-{seed}"
+        write_run(run, metrics_csv=metrics(*ends))
+        (run / CHECKPOINT).parent.mkdir()
+        (run / CHECKPOINT).write_bytes(b"")
+    queue = [[job[f"sac/{CELL}/seed-1"], job[f"sac/{CELL}/seed-2"]]]  # 22 s and 10.8 s left
+    assert names(deadline_in(15, sweep).take(queue)) == [f"sac/{CELL}/seed-2"]
+    assert names(queue[0]) == [f"sac/{CELL}/seed-1"]
+
+
+def test_nothing_starts_once_the_deadline_has_passed(sweep: Path) -> None:
+    for path in sweep.rglob("summary.json"):
+        path.unlink()  # nothing measured: a pack would start, before the deadline
+    queue = [jobs_of(("sac",))[:1]]
+    assert deadline_in(-1, sweep).take(queue) is None
+    assert names(deadline_in(1, sweep).take(queue)) == [f"sac/{CELL}/seed-0"]
 
 
 def test_a_sweep_with_a_deadline_defers_what_would_not_end_in_time(tmp_path: Path) -> None:

@@ -73,7 +73,8 @@ def test_a_run_past_its_steps_or_extended_counts_what_it_has(sweep: Path) -> Non
     assert (cells["pmdc"].total_steps_done, cells["pmdc"].left) == (1_100 + 100, 1_000)
     assert (cells["sac"].finished, cells["sac"].total_steps_done) == (1, 1_100 + 900)
     seconds, unmeasured = core_seconds_left(sweep, list(cells.values()))
-    assert seconds == pytest.approx(30.0 + 200 * 0.02)  # the extended run isn't a measure
+    # The extended run measures a seed alone; SAC's seeds trained together set its cost.
+    assert seconds == pytest.approx(30.0 + 200 * 0.02)
     assert unmeasured == ["pmdc"]
 
 

@@ -2,11 +2,12 @@
 
 A finished learned run costs core-seconds per seed-step: its recorded share of its processes'
 time (:func:`~pmdc.experiments.rundir.core_seconds`) over its steps. A finished reference row
-costs its wall time. Where a row has finished runs trained with other seeds (``seeds_together``
+costs its wall time. A learned run counts at the steps it finished, even where a grid has
+given it more since. Where a row has finished runs trained with other seeds (``seeds_together``
 > 1), those give the cost of seeds trained together (``pmdc reproduce``'s default), which the
 runs trained one per process overstate; the others give the cost of a seed alone. An
 unfinished learned run has the steps of its last finished episode (``metrics.csv``); it resumes
-from its last checkpoint, up to ``checkpoint_every`` steps before.
+from its last checkpoint (:func:`resume_point`), up to ``checkpoint_every`` steps before.
 
 Read by :mod:`pmdc.experiments.progress` (the compute a sweep has left) and
 :mod:`pmdc.experiments.deadline` (which packs fit before a time).
@@ -55,7 +56,7 @@ class MeasuredCosts:
         """
         costs = cls()
         for name, steps in runs:
-            measured = run_cost(root / name, steps)
+            measured = run_cost(root / name, learned=steps is not None)
             if measured is not None:
                 cost, with_others = measured
                 (costs.together if with_others else costs.alone)[row_of(name)].append(cost)
@@ -77,13 +78,13 @@ def row_of(name: str) -> str:
     return name.split("/")[0]
 
 
-def run_cost(run: Path, steps: int | None) -> tuple[float, bool] | None:
+def run_cost(run: Path, *, learned: bool) -> tuple[float, bool] | None:
     """A finished run's cost and whether it trained with other seeds.
 
     The cost is core-seconds per seed-step (learned) or in all (reference row); ``None`` for a
-    run that is unfinished or whose summary lacks what the cost needs.
+    run that has not finished (any steps) or whose summary lacks what the cost needs.
     """
-    if not is_finished(run, steps):
+    if not is_finished(run, 1 if learned else None):
         return None
     try:
         summary = read_json(run / SUMMARY)
@@ -92,7 +93,7 @@ def run_cost(run: Path, steps: int | None) -> tuple[float, bool] | None:
     wall_time = summary.get("wall_time") if isinstance(summary, dict) else None
     if not isinstance(wall_time, int | float) or wall_time < 0:
         return None
-    if steps is None:
+    if not learned:
         return float(wall_time), False
     together = summary.get("seeds_together", 1)  # older runs trained alone
     if not (isinstance(together, int) and together >= 1):
@@ -102,8 +103,28 @@ def run_cost(run: Path, steps: int | None) -> tuple[float, bool] | None:
 
 def steps_so_far(run: Path) -> int:
     """An unfinished learned run's steps at its last finished episode (0 before the first)."""
+    ends = _episode_ends(run)
+    return ends[-1] if ends else 0
+
+
+def resume_point(run: Path, checkpoint_every: int) -> int:
+    """The steps of the checkpoint a learned run resumes from, read from its episodes.
+
+    A run checkpoints at the end of the first episode past each multiple of
+    ``checkpoint_every`` (and at its last step): the checkpoint's steps are those of the first
+    episode end at or after its last episode's multiple; 0 before the first.
+    """
+    ends = _episode_ends(run)
+    if not ends:
+        return 0
+    multiple = ends[-1] // checkpoint_every * checkpoint_every
+    return next(end for end in ends if end >= multiple) if multiple else 0
+
+
+def _episode_ends(run: Path) -> list[int]:
+    """The steps at each finished episode's end in ``metrics.csv`` (none if it is unreadable)."""
     try:
         rows = read_metrics(run / METRICS)  # whole rows: one being written is left out
-        return int(rows[-1]["env_steps"]) if rows else 0
+        return [int(row["env_steps"]) for row in rows]
     except (OSError, UnicodeDecodeError, csv.Error, KeyError, ValueError):
-        return 0
+        return []

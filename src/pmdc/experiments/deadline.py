@@ -11,27 +11,36 @@ measured costs (:mod:`pmdc.experiments.costs`) say will end before it, in the gr
 - a pack that does not fit even in part waits, and the packs after it are tried: cheaper ones,
   a later column's classical rows, say, may fit where it does not.
 
-A pack's time is its runs' steps left (from their checkpoints) at its method's median cost per
-seed-step, that of seeds trained together for a pack of two or more, of a seed alone for one;
-or its reference row's median wall time. Seeds trained together cost a little more each in a
-smaller pack than in the cells of five that measure it, so leave a margin. A row with no
-finished run yet is charged the costliest measured row of its kind (learned or reference); a
-pack of a sweep that has measured nothing of its kind starts, since nothing says it will not
-fit. A pack already running is not stopped at the deadline.
+A pack's time is its runs' steps left (from the checkpoints they resume from) at its method's
+median cost per seed-step, that of seeds trained together for a pack of two or more (where the
+row has none, of a seed alone), of a seed alone for one (where it has none, of seeds together);
+or its reference row's median wall time. A split pack keeps the seeds with the fewest steps
+left. A row with no finished run yet is charged the costliest measured row of its kind (learned
+or reference); a pack of a sweep that has measured nothing of its kind starts, since nothing
+says it will not fit, as long as the deadline has not passed. A pack already running is not
+stopped at the deadline.
+
+The estimate leaves out a process's start and a run's final evaluation, and seeds trained
+together cost a little more each in a smaller pack than in the cells of five that measure
+them: leave a margin.
 """
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Sequence
-from datetime import datetime, timedelta
+from datetime import date, datetime, timedelta, tzinfo
+from datetime import time as time_of_day
 from pathlib import Path
 
-from pmdc.experiments.costs import MeasuredCosts, row_of, steps_so_far
+from pmdc.experiments.costs import MeasuredCosts, resume_point, row_of, steps_so_far
 from pmdc.experiments.grids import Job
-from pmdc.experiments.rundir import CHECKPOINT
+from pmdc.experiments.rundir import CHECKPOINT, is_finished
+from pmdc.experiments.train import RunConfig
 
 TIME_FORMS = "HH:MM (the next such time) or an ISO date and time such as 2026-12-23T20:40"
+_TIME_OF_DAY = re.compile(r"(\d{1,2}):(\d{2})")
 
 
 def parse_until(text: str, now: datetime | None = None) -> datetime:
@@ -41,22 +50,31 @@ def parse_until(text: str, now: datetime | None = None) -> datetime:
         ValueError: naming ``until``, if ``text`` is neither form (:data:`TIME_FORMS`) or is
             not after ``now`` (default: the present).
     """
+    zone = None if now is None else now.tzinfo  # None: local, with its offset on the day
     now = now or datetime.now().astimezone()
     try:
-        if len(text) == 5 and text[2] == ":":
-            hour, minute = int(text[:2]), int(text[3:])
-            at = now.replace(hour=hour, minute=minute, second=0, microsecond=0)
+        if match := _TIME_OF_DAY.fullmatch(text):
+            clock = time_of_day(int(match[1]), int(match[2]))
+            at = _on(now.date(), clock, zone)
             if at <= now:
-                at += timedelta(days=1)
-        else:
+                at = _on(now.date() + timedelta(days=1), clock, zone)
+        elif "T" in text or " " in text:
             at = datetime.fromisoformat(text)
             if at.tzinfo is None:
                 at = at.astimezone()  # local time
+        else:
+            raise ValueError(text)  # a date alone: no time to stop at
     except ValueError:
         raise ValueError(f"until must be {TIME_FORMS}, got {text!r}") from None
     if at <= now:
         raise ValueError(f"until must be a time to come, got {text!r} (now: {now:%Y-%m-%dT%H:%M})")
     return at
+
+
+def _on(day: date, clock: time_of_day, zone: tzinfo | None) -> datetime:
+    """``clock`` on ``day`` in ``zone``, or in local time (its offset on that day) for None."""
+    at = datetime.combine(day, clock)
+    return at.astimezone() if zone is None else at.replace(tzinfo=zone)
 
 
 class Deadline:
@@ -78,8 +96,12 @@ class Deadline:
         A pack that fits in part is split: its first seeds are returned, the rest stay.
         """
         left = self.at - time.time()
+        if left <= 0:
+            return None
         costs = MeasuredCosts.of(self.root, self.runs)
         for index, pack in enumerate(queue):
+            if len(pack) > 1:  # the seeds furthest on first, should it be split
+                pack = sorted(pack, key=self._steps_done, reverse=True)
             for size in range(len(pack), 0, -1):
                 seconds = self.seconds(pack[:size], costs)
                 if seconds is None or seconds <= left:
@@ -105,6 +127,14 @@ class Deadline:
         return cost * sum(max((job.steps or 0) - self._steps_done(job), 0) for job in pack)
 
     def _steps_done(self, job: Job) -> int:
-        """The steps a run resumes from: none without a checkpoint (a restored run, say)."""
+        """The steps a learned run resumes from.
+
+        None without a checkpoint (a restored run, say); its last episode's if it finished at
+        fewer steps (its final checkpoint).
+        """
         run = self.root / job.name
-        return steps_so_far(run) if (run / CHECKPOINT).is_file() else 0
+        if not isinstance(job.config, RunConfig) or not (run / CHECKPOINT).is_file():
+            return 0
+        if is_finished(run, 1):
+            return steps_so_far(run)
+        return resume_point(run, job.config.checkpoint_every)

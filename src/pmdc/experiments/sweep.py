@@ -480,8 +480,8 @@ def _run_jobs(
             more = longer(cell)
             waiting.update(job.name for job in more)
             queue[:0] = pack_jobs(more, slots, seeds_per_process)  # the runner takes them next
-    outcomes.update((name, Outcome(name, "deferred")) for name in waiting)
-    for name in sorted(waiting):
+    for name in (name for name in current if name in waiting):  # in the grid's order
+        outcomes[name] = Outcome(name, "deferred")
         report(outcomes[name])
     return [outcomes[job.name] for job in jobs]
 
