@@ -11,7 +11,10 @@ where the row has run, and the policy's offsets at those gains); the median
 gains it chose; how much of the operator's coming motion its offset anticipates (the best lead,
 the slope, the share explained); its entropy coefficient, its critics' mean value against the
 return its rewards imply, their one-step residual on their replay (whether they fit their own
-targets), and the share of saturated action components. Writes every run's
+targets), where the gap between the two comes from (``value_gap``: the policy's soft value over
+the replay's actions', the episodes' ends against their starts, the critics' fitting error,
+which sum to it exactly; and the soft value at the episodes' first states and after their
+last), and the share of saturated action components. Writes every run's
 figures to ``--out`` (JSON) and prints, last, a table of each cell's medians over its seeds.
 
     python benchmarks/teleop_look_inside.py --sweep runs/teleop --out results/teleop/inside.json \\
@@ -57,6 +60,11 @@ COLUMNS = (
     "mean Q",
     "implied return",
     "residual",
+    "gap: policy",
+    "gap: boundary",
+    "gap: residual",
+    "V at starts",
+    "V at ends",
     "saturated",
 )
 
@@ -87,6 +95,9 @@ def figures(
     row["alpha"], row["mean Q"] = critic.entropy_coefficient, critic.mean_q
     row["implied return"], row["saturated"] = critic.implied_return, critic.saturated
     row["residual"] = critic.residual
+    row["gap: policy"], row["gap: boundary"] = critic.gap.policy, critic.gap.boundary
+    row["gap: residual"] = critic.gap.residual
+    row["V at starts"], row["V at ends"] = critic.gap.start_value, critic.gap.end_value
     row["steps"] = run.steps
     return row
 

@@ -16,6 +16,7 @@ from pmdc.experiments.inspection import (
     look_inside,
     offset_lead,
     one_step_residual,
+    value_gap,
 )
 from pmdc.experiments.rundir import CHECKPOINT, POLICY, SUMMARY, read_json
 from pmdc.experiments.runs import policy_of
@@ -238,3 +239,65 @@ def test_the_residual_bootstraps_from_the_critics_next_observations() -> None:
     assert abs(fitted) < 0.2 * abs(before)
     agent.buffer.next_critic_observations[:300] += 3.0  # other next states: other targets
     assert abs(one_step_residual(agent) - fitted) > 5 * abs(fitted)
+
+
+def chain_agent(episodes: int, buffer_size: int = 10_000) -> SAC:
+    """Critics fitted on episodes of 10 steps whose first 3 cost 1 each, cut and bootstrapped.
+
+    The state is the step's place in the episode; the action does nothing.
+    """
+    config = SACConfig(
+        hidden=(32, 32), learning_starts=0, batch_size=64, gamma=0.9, buffer_size=buffer_size,
+        initial_entropy_coefficient=1e-3,
+    )  # fmt: skip
+    agent = SAC(1, 1, config, seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(episodes):
+        for t in range(10):
+            reward = -1.0 if t < 3 else 0.0
+            agent.buffer.add(
+                np.array([t / 10]), rng.uniform(-1, 1, 1), reward, np.array([(t + 1) / 10]), False
+            )
+    for _ in range(3_000):
+        agent.update()
+    return agent
+
+
+def test_the_value_gap_is_the_episodes_costly_starts_and_sums_exactly() -> None:
+    agent = chain_agent(30)
+    gap, size = value_gap(agent), agent.buffer.size
+    q = agent.q_values(agent.buffer.observations[:size], agent.buffer.actions[:size]).mean()
+    implied = float(agent.buffer.rewards[:size].mean()) / (1 - 0.9)  # -3
+    parts = implied + gap.policy + gap.boundary + gap.residual
+    assert parts == pytest.approx(float(q), abs=1e-4)
+    assert gap.episodes == 30
+    # Fitted, the first state is worth about -2.71 (three costs, discounted), the state after
+    # the last about 0: the mean value lies far above the implied return, for the boundary.
+    assert gap.start_value == pytest.approx(-2.71, abs=0.4)
+    assert gap.end_value == pytest.approx(0.0, abs=0.4)
+    assert float(q) - implied > 1.5
+    assert gap.boundary == pytest.approx(float(q) - implied, rel=0.25)
+
+
+def test_a_wrapped_replay_counts_its_oldest_transition_as_a_start() -> None:
+    agent = chain_agent(30, buffer_size=155)  # the last 15 episodes and 5 steps of the one before
+    assert value_gap(agent).episodes == 16
+    empty = SAC(1, 1, SACConfig(hidden=(8,)), seed=0)
+    with pytest.raises(ValueError, match="agent: its replay is empty"):
+        value_gap(empty)
+
+
+def test_the_residual_bootstraps_from_the_soft_value_at_the_next_state() -> None:
+    agent = SAC(2, 1, SACConfig(hidden=(16, 16), gamma=0.8), seed=0, critic_dim=3)
+    rng = np.random.default_rng(1)
+    for k in range(50):
+        x, next_x, critic, next_critic = (rng.normal(size=n) for n in (2, 2, 3, 3))
+        agent.buffer.add(
+            x, rng.uniform(-1, 1, 1), float(k), next_x, k % 7 == 0, critic, next_critic
+        )
+    rows, buffer = slice(0, 50), agent.buffer
+    value = agent.soft_values(rows, torch.Generator().manual_seed(0), following=True)
+    q = agent.q_values(buffer.critic_observations[rows], buffer.actions[rows]).mean(0)
+    target = buffer.rewards[rows] + 0.8 * (1 - buffer.terminations[rows]) * value
+    residuals = agent.bellman_residuals(rows, torch.Generator().manual_seed(0))
+    assert torch.allclose(residuals, q - target, atol=1e-5)

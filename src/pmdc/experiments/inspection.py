@@ -34,8 +34,10 @@ PMDC ensemble frozen):
   it without error); whether the critics fit their own targets: their mean error against
   SAC's training target over the replay (:func:`one_step_residual`: the target critics, a
   sampled next action and its entropy bonus, as in training; near 0 when they do, so that a
-  gap between the mean value and the implied return is not their fitting error); and the
-  share of the policy's action components within 0.05 of the bounds (the tanh saturated).
+  gap between the mean value and the implied return is not their fitting error); where that
+  gap comes from (:func:`value_gap`: the policy's soft value over the replay's actions', the
+  episodes' ends and starts, the fitting error, which sum to it exactly); and the share of the
+  policy's action components within 0.05 of the bounds (the tanh saturated).
 
 Example:
     >>> import pmdc  # doctest: +SKIP
@@ -109,6 +111,7 @@ class CriticState:
         residual: :func:`one_step_residual` of the replay, in reward units (NaN too).
         saturated: the share of the policy's action components within
             :data:`SATURATION_MARGIN` of a bound, over its evaluation.
+        gap: :func:`value_gap` of the replay (its figures NaN too).
     """
 
     entropy_coefficient: float
@@ -116,6 +119,44 @@ class CriticState:
     implied_return: float
     residual: float
     saturated: float
+    gap: ValueGap
+
+
+@dataclass(frozen=True)
+class ValueGap:
+    """Where the critics' mean value over the replay parts from its implied return.
+
+    Averaged over the replay, SAC's Bellman equation ``Q(c, a) = r + gamma (1 - d) V(x') + e``
+    (``V`` the soft value the target bootstraps from, :meth:`~pmdc.learning.sac.SAC.
+    soft_values`; ``e`` the critics' error, :func:`one_step_residual`) gives, exactly,
+    ``mean_q = implied_return + policy + boundary + residual``, in return units:
+
+    Attributes:
+        policy: ``gamma / (1 - gamma) (E[V(x)] - E[Q(c, a)])``: the policy's own soft value
+            (its sampled action on the smaller target twin, with its entropy bonus) against
+            the replay's action's, on the same states: a policy better than the behaviour
+            that filled the replay, and the entropy bonus, raise the mean value.
+        boundary: ``gamma / (1 - gamma) (E[(1 - d) V(x')] - E[V(x)])``: the next states'
+            value against the states'. Within an episode one transition's next state is the
+            next one's state, so the two differ by the episodes' ends (the state after an
+            episode's last step, bootstrapped as if it went on) and starts (a first state is
+            no transition's next one).
+        residual: the critics' mean error in return units, ``E[e] / (1 - gamma)``.
+        start_value: the mean ``V`` at the episodes' first states (and at the oldest
+            transition's, once the replay has overwritten the steps before it).
+        end_value: the mean ``V`` at the states after their last steps (and after the newest
+            transition's).
+        mean_value: the mean ``V`` over every state of the replay.
+        episodes: how many episodes the replay holds (its starts).
+    """
+
+    policy: float
+    boundary: float
+    residual: float
+    start_value: float
+    end_value: float
+    mean_value: float
+    episodes: int
 
 
 @dataclass(frozen=True)
@@ -231,12 +272,63 @@ def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
     saturated = float(np.mean(np.abs(actions) > 1.0 - SATURATION_MARGIN))
     alpha = agent.log_entropy_coefficient.exp().item()
     if buffer.size == 0:  # a published policy: no replay to value
-        return CriticState(alpha, float("nan"), float("nan"), float("nan"), saturated)
+        nan = float("nan")
+        return CriticState(alpha, nan, nan, nan, saturated, ValueGap(*(nan,) * 6, episodes=0))
     stored = slice(0, buffer.size)
-    with torch.no_grad():
-        q = agent.q_values(buffer.critic_observations[stored], buffer.actions[stored])
     implied = buffer.rewards[stored].mean().item() / (1.0 - agent.config.gamma)
-    return CriticState(alpha, q.mean().item(), implied, one_step_residual(agent), saturated)
+    mean_q, residual = _mean_q(agent), one_step_residual(agent)
+    gap = _value_gap(agent, mean_q, residual)
+    return CriticState(alpha, mean_q, implied, residual, saturated, gap)
+
+
+def value_gap(agent: SAC) -> ValueGap:
+    """:class:`ValueGap` of the agent's non-empty replay.
+
+    The soft values are drawn with a generator of their own (seed 1), so ``boundary`` carries
+    the sampling noise of two draws of the policy's actions; the sum stays exact.
+    """
+    if agent.buffer.size == 0:
+        raise ValueError("agent: its replay is empty: there is no value gap to measure")
+    return _value_gap(agent, _mean_q(agent), one_step_residual(agent))
+
+
+def _value_gap(agent: SAC, mean_q: float, residual: float, chunk: int = 10_000) -> ValueGap:
+    """:func:`value_gap`, given the replay's mean value and one-step residual."""
+    size, gamma = agent.buffer.size, agent.config.gamma
+    buffer, generator = agent.buffer, torch.Generator().manual_seed(1)
+    values = torch.cat(
+        [
+            agent.soft_values(slice(start, min(start + chunk, size)), generator)
+            for start in range(0, size, chunk)
+        ]
+    )[:, 0]
+    observations, following = buffer.observations[:size], buffer.next_observations[:size]
+    # A ring: row i's next state is row i + 1's state within an episode, the last row's the
+    # first's once it has wrapped round; the newest row leads to no stored one (an end).
+    linked = (following == observations.roll(-1, dims=0)).all(dim=1)
+    linked[(buffer.position - 1) % size] = False
+    ends, starts = ~linked, ~linked.roll(1)
+    end_values = agent.soft_values(torch.nonzero(ends)[:, 0], generator, following=True)
+    reward = buffer.rewards[:size].mean().item()
+    bootstrapped = (mean_q - reward - residual) / gamma  # E[(1 - d) V(x')], from the residual
+    mean_value = values.mean().item()
+    scale = gamma / (1.0 - gamma)
+    return ValueGap(
+        policy=scale * (mean_value - mean_q),
+        boundary=scale * (bootstrapped - mean_value),
+        residual=residual / (1.0 - gamma),
+        start_value=values[starts].mean().item(),
+        end_value=end_values.mean().item(),
+        mean_value=mean_value,
+        episodes=int(starts.sum()),
+    )
+
+
+def _mean_q(agent: SAC) -> float:
+    """The twin critics' mean value over every transition in the replay."""
+    stored = slice(0, agent.buffer.size)
+    buffer = agent.buffer
+    return agent.q_values(buffer.critic_observations[stored], buffer.actions[stored]).mean().item()
 
 
 def one_step_residual(agent: SAC, chunk: int = 10_000) -> float:

@@ -309,6 +309,33 @@ class SAC:
         return (q[0].mean(dim=0) - target[0]).float()
 
     @torch.no_grad()
+    def soft_values(
+        self,
+        stored: slice | torch.Tensor,
+        generator: torch.Generator | None = None,
+        *,
+        following: bool = False,
+    ) -> torch.Tensor:
+        """The policy's soft value, as the critic target has it, at replay rows ``stored``.
+
+        ``min_j Q'_j(c, a) - alpha log pi(a | x)``, ``a ~ pi(x)`` drawn from ``generator``
+        (default: a fresh one, seed 0), at each row's state, or with ``following`` at its next
+        state (the target's bootstrap, before ``gamma (1 - d)``): ``(rows, 1)``.
+        """
+        generator = generator or torch.Generator().manual_seed(0)
+        prefix = "next_" if following else ""
+        observations = getattr(self.buffer, f"{prefix}observations")[stored][None]
+        critic_observations = getattr(self.buffer, f"{prefix}critic_observations")[stored][None]
+        noise = torch.randn((1, observations.shape[1], self.action_dim), generator=generator)
+        alpha = self.log_entropy_coefficient.detach().exp()[:, None, None]
+        with _autocast(self.config):
+            value = _soft_value(
+                stacked([self.actor]), stacked([self.target_critics]), observations,
+                critic_observations, alpha, noise,
+            )  # fmt: skip
+        return value[0].float()
+
+    @torch.no_grad()
     def q_values(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The twin critics' values, ``(batch, .) -> (2, batch, 1)``, of critic observations."""
         return _q(stacked([self.critics]), observations[None], actions[None])[0]
@@ -427,10 +454,28 @@ def _bellman_target(
     ``a' ~ pi(x')`` by the reparameterisation ``noise``; every column of ``rows`` and ``noise``
     is ``(seeds, batch, .)``, ``alpha`` ``(seeds, 1, 1)``; the target ``(seeds, batch, 1)``.
     """
-    next_actions, next_log_prob = _squashed(mlp_forward(*actors, rows.next_observations), noise)
-    next_q = _q(target_critics, rows.next_critic_observations, next_actions)
-    soft_value = next_q.min(dim=1).values - alpha * next_log_prob
+    soft_value = _soft_value(
+        actors, target_critics, rows.next_observations, rows.next_critic_observations, alpha,
+        noise,
+    )  # fmt: skip
     return rows.rewards + gamma * (1.0 - rows.terminations) * soft_value
+
+
+def _soft_value(
+    actors: tuple[list[torch.Tensor], list[torch.Tensor]],
+    target_critics: tuple[list[torch.Tensor], list[torch.Tensor]],
+    observations: torch.Tensor,
+    critic_observations: torch.Tensor,
+    alpha: torch.Tensor,
+    noise: torch.Tensor,
+) -> torch.Tensor:
+    """The soft value ``min_j Q'_j(c, a) - alpha log pi(a | x)``, ``a ~ pi(x)`` by ``noise``.
+
+    Each of ``observations``, ``critic_observations`` and ``noise`` is ``(seeds, batch, .)``;
+    the value ``(seeds, batch, 1)``.
+    """
+    actions, log_prob = _squashed(mlp_forward(*actors, observations), noise)
+    return _q(target_critics, critic_observations, actions).min(dim=1).values - alpha * log_prob
 
 
 def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
