@@ -61,6 +61,7 @@ COLUMNS = (
     "implied return",
     "residual",
     "gap: policy",
+    "gap: entropy",
     "gap: boundary",
     "gap: residual",
     "V at starts",
@@ -96,7 +97,7 @@ def figures(
     row["implied return"], row["saturated"] = critic.implied_return, critic.saturated
     row["residual"] = critic.residual
     row["gap: policy"], row["gap: boundary"] = critic.gap.policy, critic.gap.boundary
-    row["gap: residual"] = critic.gap.residual
+    row["gap: entropy"], row["gap: residual"] = critic.gap.entropy, critic.gap.residual
     row["V at starts"], row["V at ends"] = critic.gap.start_value, critic.gap.end_value
     row["steps"] = run.steps
     return row

@@ -271,6 +271,7 @@ def test_the_value_gap_is_the_episodes_costly_starts_and_sums_exactly() -> None:
     parts = implied + gap.policy + gap.boundary + gap.residual
     assert parts == pytest.approx(float(q), abs=1e-4)
     assert gap.episodes == 30
+    assert abs(gap.entropy) < 0.5 * abs(gap.policy) + 0.05  # a coefficient of 1e-3 at most
     # Fitted, the first state is worth about -2.71 (three costs, discounted), the state after
     # the last about 0: the mean value lies far above the implied return, for the boundary.
     assert gap.start_value == pytest.approx(-2.71, abs=0.4)
@@ -296,7 +297,8 @@ def test_the_residual_bootstraps_from_the_soft_value_at_the_next_state() -> None
             x, rng.uniform(-1, 1, 1), float(k), next_x, k % 7 == 0, critic, next_critic
         )
     rows, buffer = slice(0, 50), agent.buffer
-    value = agent.soft_values(rows, torch.Generator().manual_seed(0), following=True)
+    value, bonus = agent.soft_values(rows, torch.Generator().manual_seed(0), following=True)
+    assert bonus.shape == value.shape and not torch.equal(bonus, value)
     q = agent.q_values(buffer.critic_observations[rows], buffer.actions[rows]).mean(0)
     target = buffer.rewards[rows] + 0.8 * (1 - buffer.terminations[rows]) * value
     residuals = agent.bellman_residuals(rows, torch.Generator().manual_seed(0))

@@ -136,6 +136,8 @@ class ValueGap:
             (its sampled action on the smaller target twin, with its entropy bonus) against
             the replay's action's, on the same states: a policy better than the behaviour
             that filled the replay, and the entropy bonus, raise the mean value.
+        entropy: the entropy bonus's part of ``policy``, ``gamma / (1 - gamma) E[-alpha log
+            pi(a | x)]``.
         boundary: ``gamma / (1 - gamma) (E[(1 - d) V(x')] - E[V(x)])``: the next states'
             value against the states'. Within an episode one transition's next state is the
             next one's state, so the two differ by the episodes' ends (the state after an
@@ -151,6 +153,7 @@ class ValueGap:
     """
 
     policy: float
+    entropy: float
     boundary: float
     residual: float
     start_value: float
@@ -273,7 +276,7 @@ def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
     alpha = agent.log_entropy_coefficient.exp().item()
     if buffer.size == 0:  # a published policy: no replay to value
         nan = float("nan")
-        return CriticState(alpha, nan, nan, nan, saturated, ValueGap(*(nan,) * 6, episodes=0))
+        return CriticState(alpha, nan, nan, nan, saturated, ValueGap(*(nan,) * 7, episodes=0))
     stored = slice(0, buffer.size)
     implied = buffer.rewards[stored].mean().item() / (1.0 - agent.config.gamma)
     mean_q, residual = _mean_q(agent), one_step_residual(agent)
@@ -296,25 +299,26 @@ def _value_gap(agent: SAC, mean_q: float, residual: float, chunk: int = 10_000) 
     """:func:`value_gap`, given the replay's mean value and one-step residual."""
     size, gamma = agent.buffer.size, agent.config.gamma
     buffer, generator = agent.buffer, torch.Generator().manual_seed(1)
-    values = torch.cat(
-        [
-            agent.soft_values(slice(start, min(start + chunk, size)), generator)
-            for start in range(0, size, chunk)
-        ]
-    )[:, 0]
+    parts = [
+        agent.soft_values(slice(start, min(start + chunk, size)), generator)
+        for start in range(0, size, chunk)
+    ]
+    values = torch.cat([value for value, _ in parts])[:, 0]
+    bonus = torch.cat([bonus for _, bonus in parts]).mean().item()
     observations, following = buffer.observations[:size], buffer.next_observations[:size]
     # A ring: row i's next state is row i + 1's state within an episode, the last row's the
     # first's once it has wrapped round; the newest row leads to no stored one (an end).
     linked = (following == observations.roll(-1, dims=0)).all(dim=1)
     linked[(buffer.position - 1) % size] = False
     ends, starts = ~linked, ~linked.roll(1)
-    end_values = agent.soft_values(torch.nonzero(ends)[:, 0], generator, following=True)
+    end_values, _ = agent.soft_values(torch.nonzero(ends)[:, 0], generator, following=True)
     reward = buffer.rewards[:size].mean().item()
     bootstrapped = (mean_q - reward - residual) / gamma  # E[(1 - d) V(x')], from the residual
     mean_value = values.mean().item()
     scale = gamma / (1.0 - gamma)
     return ValueGap(
         policy=scale * (mean_value - mean_q),
+        entropy=scale * bonus,
         boundary=scale * (bootstrapped - mean_value),
         residual=residual / (1.0 - gamma),
         start_value=values[starts].mean().item(),

@@ -315,12 +315,13 @@ class SAC:
         generator: torch.Generator | None = None,
         *,
         following: bool = False,
-    ) -> torch.Tensor:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """The policy's soft value, as the critic target has it, at replay rows ``stored``.
 
         ``min_j Q'_j(c, a) - alpha log pi(a | x)``, ``a ~ pi(x)`` drawn from ``generator``
         (default: a fresh one, seed 0), at each row's state, or with ``following`` at its next
-        state (the target's bootstrap, before ``gamma (1 - d)``): ``(rows, 1)``.
+        state (the target's bootstrap, before ``gamma (1 - d)``), and its entropy bonus
+        ``-alpha log pi(a | x)``: each ``(rows, 1)``.
         """
         generator = generator or torch.Generator().manual_seed(0)
         prefix = "next_" if following else ""
@@ -329,11 +330,11 @@ class SAC:
         noise = torch.randn((1, observations.shape[1], self.action_dim), generator=generator)
         alpha = self.log_entropy_coefficient.detach().exp()[:, None, None]
         with _autocast(self.config):
-            value = _soft_value(
+            value, bonus = _soft_value(
                 stacked([self.actor]), stacked([self.target_critics]), observations,
                 critic_observations, alpha, noise,
             )  # fmt: skip
-        return value[0].float()
+        return value[0].float(), bonus[0].float()
 
     @torch.no_grad()
     def q_values(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -454,7 +455,7 @@ def _bellman_target(
     ``a' ~ pi(x')`` by the reparameterisation ``noise``; every column of ``rows`` and ``noise``
     is ``(seeds, batch, .)``, ``alpha`` ``(seeds, 1, 1)``; the target ``(seeds, batch, 1)``.
     """
-    soft_value = _soft_value(
+    soft_value, _ = _soft_value(
         actors, target_critics, rows.next_observations, rows.next_critic_observations, alpha,
         noise,
     )  # fmt: skip
@@ -468,14 +469,16 @@ def _soft_value(
     critic_observations: torch.Tensor,
     alpha: torch.Tensor,
     noise: torch.Tensor,
-) -> torch.Tensor:
-    """The soft value ``min_j Q'_j(c, a) - alpha log pi(a | x)``, ``a ~ pi(x)`` by ``noise``.
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The soft value and its entropy bonus, ``a ~ pi(x)`` by the reparameterisation ``noise``.
 
+    The value is ``min_j Q'_j(c, a) - alpha log pi(a | x)``, the bonus ``-alpha log pi(a | x)``.
     Each of ``observations``, ``critic_observations`` and ``noise`` is ``(seeds, batch, .)``;
-    the value ``(seeds, batch, 1)``.
+    the value and the bonus ``(seeds, batch, 1)``.
     """
     actions, log_prob = _squashed(mlp_forward(*actors, observations), noise)
-    return _q(target_critics, critic_observations, actions).min(dim=1).values - alpha * log_prob
+    bonus = -alpha * log_prob
+    return _q(target_critics, critic_observations, actions).min(dim=1).values + bonus, bonus
 
 
 def update_batch(agents: Sequence[SAC]) -> list[dict[str, float]]:
