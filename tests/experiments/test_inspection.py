@@ -303,3 +303,13 @@ def test_the_residual_bootstraps_from_the_soft_value_at_the_next_state() -> None
     target = buffer.rewards[rows] + 0.8 * (1 - buffer.terminations[rows]) * value
     residuals = agent.bellman_residuals(rows, torch.Generator().manual_seed(0))
     assert torch.allclose(residuals, q - target, atol=1e-5)
+
+
+def test_without_a_discount_nothing_is_bootstrapped_and_the_gap_still_sums() -> None:
+    agent = SAC(1, 1, SACConfig(hidden=(8,), gamma=0.0), seed=0)
+    for t in range(20):
+        agent.buffer.add(np.array([t / 20]), np.array([0.5]), -1.0, np.array([(t + 1) / 20]), False)
+    gap = value_gap(agent)
+    assert gap.policy == gap.boundary == gap.entropy == 0.0
+    assert gap.implied_return == -1.0
+    assert gap.mean_q == pytest.approx(gap.implied_return + gap.residual)

@@ -132,6 +132,8 @@ class ValueGap:
     ``mean_q = implied_return + policy + boundary + residual``, in return units:
 
     Attributes:
+        mean_q: the twin critics' mean value over every transition in the replay.
+        implied_return: ``mean reward / (1 - gamma)`` over the same transitions.
         policy: ``gamma / (1 - gamma) (E[V(x)] - E[Q(c, a)])``: the policy's own soft value
             (its sampled action on the smaller target twin, with its entropy bonus) against
             the replay's action's, on the same states: a policy better than the behaviour
@@ -152,6 +154,8 @@ class ValueGap:
         episodes: how many episodes the replay holds (its starts).
     """
 
+    mean_q: float
+    implied_return: float
     policy: float
     entropy: float
     boundary: float
@@ -276,12 +280,10 @@ def critic_state(run: TrainedRun, actions: np.ndarray) -> CriticState:
     alpha = agent.log_entropy_coefficient.exp().item()
     if buffer.size == 0:  # a published policy: no replay to value
         nan = float("nan")
-        return CriticState(alpha, nan, nan, nan, saturated, ValueGap(*(nan,) * 7, episodes=0))
-    stored = slice(0, buffer.size)
-    implied = buffer.rewards[stored].mean().item() / (1.0 - agent.config.gamma)
-    mean_q, residual = _mean_q(agent), one_step_residual(agent)
-    gap = _value_gap(agent, mean_q, residual)
-    return CriticState(alpha, mean_q, implied, residual, saturated, gap)
+        return CriticState(alpha, nan, nan, nan, saturated, ValueGap(*(nan,) * 9, episodes=0))
+    residual = one_step_residual(agent)
+    gap = _value_gap(agent, residual)
+    return CriticState(alpha, gap.mean_q, gap.implied_return, residual, saturated, gap)
 
 
 def value_gap(agent: SAC) -> ValueGap:
@@ -292,13 +294,15 @@ def value_gap(agent: SAC) -> ValueGap:
     """
     if agent.buffer.size == 0:
         raise ValueError("agent: its replay is empty: there is no value gap to measure")
-    return _value_gap(agent, _mean_q(agent), one_step_residual(agent))
+    return _value_gap(agent, one_step_residual(agent))
 
 
-def _value_gap(agent: SAC, mean_q: float, residual: float, chunk: int = 10_000) -> ValueGap:
-    """:func:`value_gap`, given the replay's mean value and one-step residual."""
+def _value_gap(agent: SAC, residual: float, chunk: int = 10_000) -> ValueGap:
+    """:func:`value_gap`, given the replay's one-step residual."""
     size, gamma = agent.buffer.size, agent.config.gamma
     buffer, generator = agent.buffer, torch.Generator().manual_seed(1)
+    q = agent.q_values(buffer.critic_observations[:size], buffer.actions[:size])
+    mean_q = q.mean().item()
     parts = [
         agent.soft_values(slice(start, min(start + chunk, size)), generator)
         for start in range(0, size, chunk)
@@ -312,11 +316,13 @@ def _value_gap(agent: SAC, mean_q: float, residual: float, chunk: int = 10_000) 
     linked[(buffer.position - 1) % size] = False
     ends, starts = ~linked, ~linked.roll(1)
     end_values, _ = agent.soft_values(torch.nonzero(ends)[:, 0], generator, following=True)
-    reward = buffer.rewards[:size].mean().item()
-    bootstrapped = (mean_q - reward - residual) / gamma  # E[(1 - d) V(x')], from the residual
-    mean_value = values.mean().item()
+    reward, mean_value = buffer.rewards[:size].mean().item(), values.mean().item()
+    # E[(1 - d) V(x')], from the residual; with gamma 0 nothing is bootstrapped.
+    bootstrapped = (mean_q - reward - residual) / gamma if gamma else mean_value
     scale = gamma / (1.0 - gamma)
     return ValueGap(
+        mean_q=mean_q,
+        implied_return=reward / (1.0 - gamma),
         policy=scale * (mean_value - mean_q),
         entropy=scale * bonus,
         boundary=scale * (bootstrapped - mean_value),
@@ -326,13 +332,6 @@ def _value_gap(agent: SAC, mean_q: float, residual: float, chunk: int = 10_000) 
         mean_value=mean_value,
         episodes=int(starts.sum()),
     )
-
-
-def _mean_q(agent: SAC) -> float:
-    """The twin critics' mean value over every transition in the replay."""
-    stored = slice(0, agent.buffer.size)
-    buffer = agent.buffer
-    return agent.q_values(buffer.critic_observations[stored], buffer.actions[stored]).mean().item()
 
 
 def one_step_residual(agent: SAC, chunk: int = 10_000) -> float:
