@@ -35,7 +35,7 @@ import torch
 import pmdc
 from pmdc.envs.pd import GainBounds
 from pmdc.experiments.grids import is_pd_row
-from pmdc.experiments.inspection import look_inside
+from pmdc.experiments.inspection import VALUE_GAP_COLUMNS, look_inside
 from pmdc.experiments.predictive import ROW as PREDICTIVE_ROW
 from pmdc.experiments.rundir import CHECKPOINT, SUMMARY, atomic_write_json, read_json
 from pmdc.experiments.sweep import load_sweep
@@ -60,12 +60,7 @@ COLUMNS = (
     "mean Q",
     "implied return",
     "residual",
-    "gap: policy",
-    "gap: entropy",
-    "gap: boundary",
-    "gap: residual",
-    "V at starts",
-    "V at ends",
+    *VALUE_GAP_COLUMNS,
     "saturated",
 )
 
@@ -96,9 +91,7 @@ def figures(
     row["alpha"], row["mean Q"] = critic.entropy_coefficient, critic.mean_q
     row["implied return"], row["saturated"] = critic.implied_return, critic.saturated
     row["residual"] = critic.residual
-    row["gap: policy"], row["gap: boundary"] = critic.gap.policy, critic.gap.boundary
-    row["gap: entropy"], row["gap: residual"] = critic.gap.entropy, critic.gap.residual
-    row["V at starts"], row["V at ends"] = critic.gap.start_value, critic.gap.end_value
+    row.update(critic.gap.columns())
     row["steps"] = run.steps
     return row
 

@@ -22,7 +22,7 @@ from typing import Any
 import torch
 
 import pmdc
-from pmdc.experiments.inspection import value_gap
+from pmdc.experiments.inspection import VALUE_GAP_COLUMNS, value_gap
 from pmdc.experiments.rundir import CHECKPOINT, atomic_write_json
 
 COLUMNS = (
@@ -30,12 +30,7 @@ COLUMNS = (
     "alpha",
     "mean Q",
     "implied return",
-    "gap: policy",
-    "gap: entropy",
-    "gap: boundary",
-    "gap: residual",
-    "V at starts",
-    "V at ends",
+    *VALUE_GAP_COLUMNS,
     "episodes",
 )
 
@@ -50,12 +45,7 @@ def figures(run_directory: Path) -> dict[str, Any]:
         "alpha": agent.log_entropy_coefficient.exp().item(),
         "mean Q": gap.mean_q,
         "implied return": gap.implied_return,
-        "gap: policy": gap.policy,
-        "gap: entropy": gap.entropy,
-        "gap: boundary": gap.boundary,
-        "gap: residual": gap.residual,
-        "V at starts": gap.start_value,
-        "V at ends": gap.end_value,
+        **gap.columns(),
         "episodes": gap.episodes,
     }
 

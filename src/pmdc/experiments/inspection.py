@@ -62,6 +62,16 @@ from pmdc.experiments.evaluation import Evaluation, evaluate
 from pmdc.experiments.runs import TrainedRun
 from pmdc.learning.sac import SAC
 
+#: The tables' columns of :meth:`ValueGap.columns`.
+VALUE_GAP_COLUMNS = (
+    "gap: policy",
+    "gap: entropy",
+    "gap: boundary",
+    "gap: residual",
+    "V at starts",
+    "V at ends",
+)
+
 #: A component this close to a bound of ``[-1, 1]`` counts as saturated.
 SATURATION_MARGIN = 0.05
 
@@ -164,6 +174,17 @@ class ValueGap:
     end_value: float
     mean_value: float
     episodes: int
+
+    def columns(self) -> dict[str, float]:
+        """The split and the start and end values, by their table columns' names."""
+        return dict(
+            zip(
+                VALUE_GAP_COLUMNS,
+                (self.policy, self.entropy, self.boundary, self.residual, self.start_value,
+                 self.end_value),
+                strict=True,
+            )
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
