@@ -93,7 +93,7 @@ class Deadline:
     def take(self, queue: list[list[Job]]) -> list[Job] | None:
         """Remove from ``queue`` and return the first pack that fits, or ``None``.
 
-        A pack that fits in part is split: its first seeds are returned, the rest stay.
+        A pack that fits in part is split: the seeds furthest on are returned, the rest stay.
         """
         left = self.at - time.time()
         if left <= 0:
