@@ -25,7 +25,7 @@ from pmdc.validation import check_choice
 #: the true state, learnt in hindsight, and ``conservative-bpql`` does so behind a channel that
 #: holds both directions at their largest delay (:mod:`pmdc.delays.hindsight`);
 #: ``forecast-residual`` sees the local site's view with a forecast PD's packet as its zero action
-#: (:mod:`pmdc.correction.residual`).
+#: (:mod:`pmdc.correction.residual`), its critic on that view or, as BPQL's, on the true state.
 METHODS = (
     "sac",
     "asac",
@@ -133,7 +133,9 @@ def make_env(
         residual_kwargs: the forecast PD under ``forecast-residual``: its ``forecaster``,
             ``kp``, ``kd`` and ``horizon`` (:class:`~pmdc.correction.forecast.ForecastPD`), and
             optionally ``residual_scale`` and ``packets``
-            (:class:`~pmdc.correction.residual.ForecastResidual`);
+            (:class:`~pmdc.correction.residual.ForecastResidual`) and ``critic``
+            (:data:`~pmdc.correction.residual.RESIDUAL_CRITICS`: ``"hindsight"`` learns BPQL's
+            critic on the true state, with the true transitions in ``info["hindsight"]``);
             :mod:`pmdc.experiments.residual` fits and tunes them.
         action_history: what the view of A-SAC, BPQL and the conservative agent holds of the
             round trip's commands: ``"actions"`` (the agent's) or, in the teleop layout,
@@ -208,18 +210,25 @@ def make_env(
         env = channel
     elif method == "forecast-residual":
         from pmdc.correction.forecast import ForecastPD
-        from pmdc.correction.residual import ForecastResidual
+        from pmdc.correction.residual import RESIDUAL_CRITICS, ForecastResidual
 
         assert residual_kwargs is not None
         view = {
             k: residual_kwargs[k] for k in ("residual_scale", "packets") if k in residual_kwargs
         }
-        base_kwargs = {k: v for k, v in residual_kwargs.items() if k not in view}
+        critic = residual_kwargs.get("critic", "view")
+        base_kwargs = {k: v for k, v in residual_kwargs.items() if k not in view and k != "critic"}
         try:
-            env = ForecastResidual(channel, ForecastPD(channel, **base_kwargs), **view)
+            check_choice("critic", critic, RESIDUAL_CRITICS)
+            residual = ForecastResidual(channel, ForecastPD(channel, **base_kwargs), **view)
         except ValueError:
             channel.close()
             raise
+        env = residual
+        if critic == "hindsight":
+            # The base packet has one entry per action: the residual moves each of them.
+            size = residual.action_space.shape[0]  # type: ignore[index]
+            env = HindsightTransitions(residual, base_action_size=size)
     elif method == "asac":
         env = augmented_view(channel, packets)
     elif method == "asac-no-age":

@@ -123,3 +123,50 @@ def test_make_env_pairs_the_method_with_its_forecast_pd(forecaster: OperatorFore
                 method="forecast-residual",
                 residual_kwargs=residual_kwargs(forecaster),
             )
+
+
+def test_the_hindsight_critic_reads_the_true_state_and_the_packet_its_action_moved(
+    forecaster: OperatorForecaster,
+) -> None:
+    env = pmdc.make_env(
+        POINT_MASS,
+        delay="teleop-90-130",
+        method="forecast-residual",
+        seed=0,
+        operator="human",
+        residual_kwargs=residual_kwargs(forecaster, critic="hindsight"),
+        **TELEOP,
+    )
+    assert env.critic_dim == 15 + 3 + 3 + 5  # BPQL's teleop critic and the base packet
+    rng = np.random.default_rng(2)
+    observation, _ = env.reset(seed=2)
+    system = env.unwrapped
+    states, views, actions, bases, transitions = [system.latest_observation.copy()], [], [], [], []
+    for _ in range(system.episode_steps):
+        action = rng.uniform(-1, 1, 5).astype(np.float32)
+        views.append(observation)
+        observation, _, _, _, info = env.step(action)
+        states.append(system.latest_observation.copy())
+        actions.append(action)
+        bases.append(info["base_action"])
+        transitions += info["hindsight"]
+    assert len(transitions) > system.episode_steps // 2
+    for x, action, _, _, critic, next_critic in transitions:
+        step = next(n for n, seen in enumerate(views) if np.array_equal(seen, x))
+        np.testing.assert_array_equal(action, actions[step])  # the residual, not the packet
+        time = next(t for t, seen in enumerate(states) if np.array_equal(seen, critic[:15]))
+        assert time == step + env.alpha  # the step its packet is applied
+        np.testing.assert_allclose(critic[21:], bases[step])
+        np.testing.assert_allclose(next_critic[21:], bases[step + 1])
+    env.close()
+
+
+def test_an_unknown_residual_critic_is_refused(forecaster: OperatorForecaster) -> None:
+    with pytest.raises(ValueError, match=r"critic must be one of \['view', 'hindsight'\]"):
+        pmdc.make_env(
+            POINT_MASS,
+            delay="teleop-90-130",
+            method="forecast-residual",
+            residual_kwargs=residual_kwargs(forecaster, critic="bpql"),
+            **TELEOP,
+        )

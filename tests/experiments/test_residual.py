@@ -123,3 +123,34 @@ def test_the_parallel_environment_is_refused(tmp_path: Path) -> None:
 def test_the_packets_setting_must_be_a_bool() -> None:
     with pytest.raises(TypeError, match="residual_packets must be True or False, got 'yes'"):
         quick(residual_packets="yes")
+
+
+def test_a_hindsight_critic_run_learns_on_the_true_state_and_resumes_to_the_same_rows(
+    tmp_path: Path, fits: list[forecasting.ForecastPDRunConfig]
+) -> None:
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    train(quick(steps=900, residual_critic="hindsight"), straight, progress=False)
+    train(quick(steps=600, residual_critic="hindsight"), resumed, progress=False)
+    train(quick(steps=900, residual_critic="hindsight"), resumed, resume=True, progress=False)
+    assert rows(resumed) == rows(straight)
+    run = load_run(straight)
+    assert run.agent.critic_dim == 15 + 3 + 3 + 5  # BPQL's teleop critic and the base packet
+    assert run.config.residual_critic == "hindsight"
+    assert run.agent.buffer.size > 0 and run.agent.buffer.critic_observations[0].abs().sum() > 0
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"residual_critic": "bpql"}, r"residual_critic must be one of \['view', 'hindsight'\]"),
+        (
+            {"residual_critic": "hindsight", "method": "sac"},
+            "residual_critic 'hindsight' is for method 'forecast-residual'",
+        ),
+    ],
+)
+def test_a_residual_critic_it_cannot_have_is_refused(
+    settings: dict[str, object], message: str
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        quick(**settings)

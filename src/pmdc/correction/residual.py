@@ -26,6 +26,11 @@ import numpy as np
 from pmdc.correction.forecast import LOCAL_START, ForecastPD
 from pmdc.delays.views import channel_of, initial_action_of
 
+#: What a residual agent's critics read: ``view``, the agent's own view (SAC's critic), or
+#: ``hindsight``, BPQL's: the true state at the step its packet is applied, learnt once it has
+#: arrived, with the forecast PD's packet it moved (:class:`~pmdc.delays.HindsightTransitions`).
+RESIDUAL_CRITICS = ("view", "hindsight")
+
 
 def check_residual_scale(value: Any) -> float:
     """``residual_scale`` as a float, or a one-line ``ValueError``: a number in (0, 2]."""

@@ -19,6 +19,11 @@ remote PD's error of the step before (eq. 6's ``e_prev``, set by the previous pa
 which the derivative term reads: without it the critic's state is not Markov, and ``Q(c_n,
 a_n)`` averages over the action before).
 
+Behind a residual view (:class:`~pmdc.correction.residual.ForecastResidual`, whose action moves
+the forecast PD's packet), the critic's observations also hold the forecast PD's packet of the
+step, ``info["base_action"]``: the packet applied is that one moved by the action, so without it
+``Q(c_n, a_n)`` would average over the packets the forecast PD sent.
+
 Transitions whose states never arrive (the agent's last actions, which land after the system's
 episode, or packets still in flight or lost when it ends) are dropped.
 
@@ -49,8 +54,10 @@ class HindsightTransitions(
     """Reports each step's true transition once the channel has revealed it (module docstring).
 
     Args:
-        env: the actor's view (A-SAC's augmented view) of a channel whose action delay is
-            constant or held constant by a playout buffer, and lossless.
+        env: the actor's view (A-SAC's augmented view, or a residual view) of a channel whose
+            action delay is constant or held constant by a playout buffer, and lossless.
+        base_action_size: the size of ``info["base_action"]``, the packet a residual view's
+            action moves, which the critic then reads as well (0: a view without one).
 
     Attributes:
         critic_dim: the size of the critic's observation.
@@ -60,8 +67,8 @@ class HindsightTransitions(
         ValueError: for a random action delay without a playout buffer, or action loss.
     """
 
-    def __init__(self, env: gym.Env[Any, Any]) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self)
+    def __init__(self, env: gym.Env[Any, Any], base_action_size: int = 0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, base_action_size=base_action_size)
         gym.Wrapper.__init__(self, env)
         channel = self.channel = channel_of(env)
         alpha = channel.constant_action_delay
@@ -80,12 +87,19 @@ class HindsightTransitions(
         self.teleop = local_site_of(env) is not None
         state_space = channel.observation_space
         assert isinstance(state_space, gym.spaces.Box)
-        self.critic_dim = state_space.shape[0] + (6 if self.teleop else 0)
+        if base_action_size and not self.teleop:
+            raise ValueError(
+                f"base_action_size must be 0 outside the teleop layout (a residual view sends "
+                f"setpoints), got {base_action_size!r}"
+            )
+        self.base_action_size = base_action_size
+        self.critic_dim = state_space.shape[0] + (6 if self.teleop else 0) + base_action_size
         self._step = 0
         self._observation = np.zeros(0)
         self._states: dict[int, np.ndarray] = {}  # true states by time
         self._sent_from: dict[int, np.ndarray] = {}  # the local position as step n's packet left
         self._memory: dict[int, np.ndarray] = {}  # the remote PD's previous error by time
+        self._base: dict[int, np.ndarray] = {}  # the residual view's base packet by step
         self._pending: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def reset(
@@ -95,7 +109,7 @@ class HindsightTransitions(
         observation, info = self.env.reset(seed=seed, options=options)
         self._step, self._observation = 0, observation
         self._states = {0: np.array(self.system.latest_observation, dtype=np.float64)}
-        self._sent_from, self._pending = {}, {}
+        self._sent_from, self._pending, self._base = {}, {}, {}
         self._memory = {0: self.system.previous_error.copy()} if self.teleop else {}
         return observation, {**info, "hindsight": []}
 
@@ -109,6 +123,8 @@ class HindsightTransitions(
         observation, reward, terminated, truncated, info = self.env.step(action)
         if self.teleop:  # the system has stepped once: its time is now step + 1
             self._memory[step + 1] = self.system.previous_error.copy()
+        if self.base_action_size:
+            self._base[step] = np.asarray(info["base_action"], dtype=np.float64)
         self._pending[step] = (self._observation, np.array(action, dtype=np.float32), observation)
         self._step, self._observation = step + 1, observation
         for time, state in info["arrivals"]:
@@ -136,9 +152,13 @@ class HindsightTransitions(
             del self._memory[time]
         for sent in [sent for sent in self._sent_from if sent < oldest - self.alpha]:
             del self._sent_from[sent]
+            self._base.pop(sent, None)
         return completed
 
     def _critic(self, time: int, step: int) -> np.ndarray:
         if not self.teleop:
             return self._states[time]
-        return np.concatenate([self._states[time], self._sent_from[step], self._memory[time]])
+        parts = [self._states[time], self._sent_from[step], self._memory[time]]
+        if self.base_action_size:
+            parts.append(self._base[step])
+        return np.concatenate(parts)

@@ -62,7 +62,11 @@ def load_residual_base(config: RunConfig, out: Path) -> dict[str, Any] | None:
 
 def _view(config: RunConfig) -> dict[str, Any]:
     """The residual view's settings (:class:`~pmdc.correction.residual.ForecastResidual`)."""
-    return {"residual_scale": config.residual_scale, "packets": config.residual_packets}
+    return {
+        "residual_scale": config.residual_scale,
+        "packets": config.residual_packets,
+        "critic": config.residual_critic,
+    }
 
 
 def save_residual_base(out: Path, kwargs: dict[str, Any]) -> None:

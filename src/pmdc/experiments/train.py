@@ -40,7 +40,7 @@ from typing import Any
 import torch
 
 import pmdc
-from pmdc.correction.residual import check_residual_scale
+from pmdc.correction.residual import RESIDUAL_CRITICS, check_residual_scale
 from pmdc.delays import parse_delay
 from pmdc.envs.base import substeps_for
 from pmdc.envs.teleop import HISTORIES
@@ -98,6 +98,10 @@ class RunConfig:
             (:class:`~pmdc.correction.residual.ForecastResidual`; that method only).
         residual_packets: a ``forecast-residual`` agent sees the packets in flight and the
             observation's age, as A-SAC does (that method only).
+        residual_critic: what a ``forecast-residual`` agent's critics read
+            (:data:`~pmdc.correction.residual.RESIDUAL_CRITICS`): ``view``, its own view, or
+            ``hindsight``, BPQL's critic on the true state at the step its packet is applied
+            (that method only).
         action_history: what A-SAC's, BPQL's and the conservative agent's views hold of the
             round trip's commands, ``actions`` or (teleop layout) ``packets``
             (:func:`pmdc.make_env`).
@@ -119,6 +123,7 @@ class RunConfig:
     parallel_env: bool = False
     residual_scale: float = 0.5
     residual_packets: bool = True
+    residual_critic: str = "view"
     action_history: str = "actions"
     env: SystemConfig = field(default_factory=SystemConfig)
     sac: SACConfig = None  # type: ignore[assignment]  # preset's, resolved in __post_init__
@@ -147,6 +152,12 @@ class RunConfig:
                 f"residual_packets must be True or False, got {self.residual_packets!r}"
             )
         check_choice("action_history", self.action_history, HISTORIES)
+        check_choice("residual_critic", self.residual_critic, RESIDUAL_CRITICS)
+        if self.residual_critic != "view" and self.method != "forecast-residual":
+            raise ValueError(
+                f"residual_critic {self.residual_critic!r} is for method 'forecast-residual' "
+                f"(the others' critics are their method's), got method {self.method!r}"
+            )
         if self.sac is None:
             object.__setattr__(self, "sac", SAC_PRESETS[self.preset])
 
