@@ -8,9 +8,13 @@ the training curve's mean tracking error per sixth of the episodes (stochastic a
 first sixths fall in SAC's uniformly random start). Then it looks at what the critic believes
 on the states of the run's own held-out episodes: the mean size of the trained policy's
 residual per axis, and the twin critics' value (their minimum, as SAC's target takes it) of
-the policy's action and of the zero action, the forecast PD's packet.
+the policy's action and of the zero action, the forecast PD's packet (on the critics' own
+observations: with ``run.residual_critic=hindsight`` the true states the episodes revealed).
+With ``--further N``, the policy and its zero action also on N held-out episodes of another
+seed stream and on the run's last N training episodes (their own seeds): whether a residual
+level with its forecast PD on the 10 held-out episodes is so on others.
 
-    python benchmarks/teleop_residual_trial.py RUN [RUN ...] [--json OUT]
+    python benchmarks/teleop_residual_trial.py RUN [RUN ...] [--json OUT] [--further 20]
 
 It prints one line per run and, last, the median ratio of the residual's tracking error to its
 forecast PD's.
@@ -27,33 +31,48 @@ from typing import Any
 import numpy as np
 import torch
 
-from pmdc.correction import ForecastPD
-from pmdc.experiments.evaluation import evaluate, evaluation_seed
+from pmdc.correction import ForecastPD, ForecastResidual
+from pmdc.experiments.evaluation import episode_seed, evaluate, evaluation_seed
 from pmdc.experiments.runs import TrainedRun, load_run
 from pmdc.learning.nets import fast_cpu_settings
 
+#: The seed stream of ``--further``'s held-out episodes: the run's seed plus this.
+FURTHER_STREAM = 1000
 
-def compare(directory: Path) -> dict[str, object]:
+
+def compare(directory: Path, further: int = 0) -> dict[str, object]:
     """The run's and its forecast PD's tracking error (mm) and its training curve by sixths."""
     run = load_run(directory)
     if run.summary is None or run.residual is None:
         raise SystemExit(f"{directory} is not a finished forecast-residual run")
+    with (directory / "metrics.csv").open() as file:
+        errors = [float(row["mean_tracking_error"]) for row in csv.DictReader(file)]
     env = run.make_env()
+    seed = run.config.seed
     try:
-        base: ForecastPD = env.base  # type: ignore[attr-defined]
-        alone = evaluate(env.env, base, run.config.eval_episodes, run.config.seed)  # type: ignore[attr-defined]
-        observations, actions = _visited(env, run)
+        view = _residual_view(env)
+        base: ForecastPD = view.base
+        alone = evaluate(view.env, base, run.config.eval_episodes, seed)
+        critic_observations, actions = _visited(env, run)
+        further_rows: dict[str, float] = {}
+        if further:
+            zero = np.zeros(env.action_space.shape, dtype=np.float32)
+            streams = {
+                "held_out": [evaluation_seed(seed + FURTHER_STREAM, n) for n in range(further)],
+                "training": [episode_seed(seed, n) for n in range(len(errors))][-further:],
+            }
+            for name, seeds in streams.items():
+                further_rows[f"further_{name}_policy_mm"] = _tracking(env, run.policy, seeds)
+                further_rows[f"further_{name}_zero_mm"] = _tracking(env, lambda _: zero, seeds)
     finally:
         env.close()
     values = {
-        name: run.agent.q_values(torch.as_tensor(observations), torch.as_tensor(chosen))
+        name: run.agent.q_values(torch.as_tensor(critic_observations), torch.as_tensor(chosen))
         .min(dim=0)
         .values.mean()
         .item()
         for name, chosen in (("policy", actions), ("zero", np.zeros_like(actions)))
     }
-    with (directory / "metrics.csv").open() as file:
-        errors = [float(row["mean_tracking_error"]) for row in csv.DictReader(file)]
     sixths = [float(np.mean(part)) * 1000 for part in np.array_split(errors, 6)]
     return {
         "run": str(directory),
@@ -64,46 +83,99 @@ def compare(directory: Path) -> dict[str, object]:
         "initial_entropy_coefficient": run.config.sac.initial_entropy_coefficient,
         "gamma": run.config.sac.gamma,
         "packets": run.config.residual_packets,
+        "critic": run.config.residual_critic,
         "residual_mm": run.summary["eval_tracking_error"] * 1000,
         "forecast_pd_mm": alone.summary()["eval_tracking_error"] * 1000,
         "training_mm_by_sixth": sixths,
         "mean_abs_residual": [round(float(v), 3) for v in np.abs(actions).mean(axis=0)],
         "q_policy": values["policy"],
         "q_zero": values["zero"],
+        "further_episodes": further,
+        **further_rows,
     }
 
 
+def _residual_view(env: Any) -> ForecastResidual:
+    """The residual view at or under ``env`` (under BPQL's hindsight critic's wrapper)."""
+    while not isinstance(env, ForecastResidual):
+        env = env.env
+    return env
+
+
 def _visited(env: Any, run: TrainedRun) -> tuple[np.ndarray, np.ndarray]:
-    """The observations of the run's held-out episodes and its deterministic actions there."""
+    """The critics' observations on the run's held-out episodes and its deterministic actions.
+
+    The critics read the agent's view, or (``residual_critic="hindsight"``) the true states
+    that the episodes revealed in ``info["hindsight"]``, paired with the action taken there.
+    """
+    hindsight = run.config.residual_critic == "hindsight"
     visited, actions = [], []
     for episode in range(run.config.eval_episodes):
         observation, _ = env.reset(seed=evaluation_seed(run.config.seed, episode))
         done = False
         while not done:
-            visited.append(observation)
-            actions.append(run.policy(observation))
-            observation, _, terminated, truncated, _ = env.step(actions[-1])
+            action = run.policy(observation)
+            if not hindsight:
+                visited.append(observation)
+                actions.append(action)
+            observation, _, terminated, truncated, info = env.step(action)
+            for _, taken, _, _, critic, _ in info.get("hindsight", []) if hindsight else []:
+                visited.append(critic)
+                actions.append(taken)
             done = terminated or truncated
     return np.asarray(visited, dtype=np.float32), np.asarray(actions, dtype=np.float32)
+
+
+def _tracking(env: Any, policy: Any, seeds: list[int]) -> float:
+    """The tracking error (mm) over the operator's steps of the episodes of ``seeds``.
+
+    As ``eval_tracking_error`` takes it: the settling steps left out, every other step of every
+    episode counted alike (the training curve's ``mean_tracking_error`` counts them too).
+    """
+    errors = []
+    for seed in seeds:
+        observation, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            observation, _, terminated, truncated, info = env.step(policy(observation))
+            step = info.get("environment_info")
+            if step is not None and not step["settling"]:
+                errors.append(step["tracking_error"])
+            done = terminated or truncated
+    return float(np.mean(errors)) * 1000
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--json", type=Path, help="write the figures here")
+    parser.add_argument(
+        "--further",
+        type=int,
+        default=0,
+        help="also N held-out episodes of another seed stream and the last N training ones",
+    )
     args = parser.parse_args()
+    if args.further < 0:
+        parser.error(f"--further must be 0 or more episodes, got {args.further}")
     fast_cpu_settings()
-    rows = [compare(path) for path in args.runs]
+    rows = [compare(path, args.further) for path in args.runs]
     for row in rows:
         curve = ", ".join(f"{value:.1f}" for value in row["training_mm_by_sixth"])  # type: ignore[attr-defined]
         print(
             f"{row['delay']} seed {row['seed']} scale {row['residual_scale']} entropy "
             f"{row['initial_entropy_coefficient']} gamma {row['gamma']} packets "
-            f"{row['packets']} at {row['steps']} steps: residual "
+            f"{row['packets']} critic {row['critic']} at {row['steps']} steps: residual "
             f"{row['residual_mm']:.1f} mm, its forecast PD {row['forecast_pd_mm']:.1f} mm; "
             f"training by sixths {curve}; mean |residual| {row['mean_abs_residual']}; "
             f"Q(policy) {row['q_policy']:.3f}, Q(zero) {row['q_zero']:.3f}"
         )
+        for name in ("held_out", "training") if args.further else ():
+            policy, zero = row[f"further_{name}_policy_mm"], row[f"further_{name}_zero_mm"]
+            print(
+                f"  {args.further} further {name.replace('_', '-')} episodes: policy "
+                f"{policy:.1f} mm, zero action {zero:.1f} mm ({100 * (policy / zero - 1):+.1f}%)"  # type: ignore[operator]
+            )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
