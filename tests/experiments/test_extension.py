@@ -121,7 +121,8 @@ def test_a_cell_whose_steps_an_override_sets_keeps_them(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("steps", [800, 500, True, 1200.0])
 def test_extend_steps_must_be_more_than_the_steps(steps: object) -> None:
-    with pytest.raises(ValueError, match=r"^extend_steps must be an integer above steps \(800\)"):
+    expected = r"^extend_steps must be an integer above steps \(800\), or absent \(0 in a grid"
+    with pytest.raises(ValueError, match=expected):
         _grid(extend_steps=steps)
 
 

@@ -173,3 +173,14 @@ def test_classical_controllers_get_pd_rows_in_teleop_grids_only() -> None:
         dataclasses.replace(GRIDS["quick"], pd_controllers=("hold", "buffer"))
     with pytest.raises(ValueError, match=r"pd_controllers must be a non-empty subset of \['hold'"):
         dataclasses.replace(GRIDS["quick"], pd_controllers=("smith",))
+
+
+def test_a_grid_file_turns_its_bases_extension_rule_off_with_zero(tmp_path: Path) -> None:
+    path = tmp_path / "trial.toml"
+    path.write_text('base = "teleop"\nsteps = 30000\n')
+    assert load_grid(path).extend_steps == 160_000  # the base's rule, inherited
+    path.write_text('base = "teleop"\nsteps = 30000\nextend_steps = 0\n')
+    assert load_grid(path).extend_steps is None
+    path.write_text('base = "teleop"\nsteps = 30000\nextend_steps = false\n')
+    with pytest.raises(ValueError, match=r"or absent \(0 in a grid file\) for no extension"):
+        load_grid(path)

@@ -7,7 +7,8 @@ the run directories' and the report's columns. ``[overrides]`` gives ``--set`` o
 (:mod:`pmdc.experiments.settings`) per method (``sac = [...]``) or per cell
 (``"pmdc/lossy" = [...]``),
 ``[env]`` the system's settings for every run, the PD rows included, and ``[labels]`` the
-report's headings for delays and methods. A three-line grid::
+report's headings for delays and methods. ``extend_steps = 0`` turns the base's extension rule
+off (TOML has no null: a grid file's ``0`` is :class:`Grid`'s ``None``). A three-line grid::
 
     base = "quick"
     methods = ["sac", "pmdc"]
@@ -167,8 +168,8 @@ class Grid:
             isinstance(extend, bool) or not isinstance(extend, int) or extend <= self.steps
         ):
             raise ValueError(
-                f"extend_steps must be an integer above steps ({self.steps}), or absent for no "
-                f"extension, got {extend!r}"
+                f"extend_steps must be an integer above steps ({self.steps}), or absent (0 in a "
+                f"grid file) for no extension, got {extend!r}"
             )
         cells = {*self.methods, *(f"{m}/{d}" for m in self.methods for d in self.columns)}
         for key, assignments in self.overrides.items():
@@ -410,6 +411,9 @@ def _from_toml(data: bytes, origin: str, stem: str, folder: Path | None) -> Grid
         named = fields.pop("delays")
         fields["delays"] = list(named)
         fields["delay_specs"] = {n: s for n, s in named.items() if s != n or n not in PRESETS}
+    extend = fields.get("extend_steps")
+    if extend == 0 and not isinstance(extend, bool):  # no extension, whatever the base's
+        fields["extend_steps"] = None
     merged = {**base, "name": stem, **fields}
     return Grid.from_dict(merged, f"grid file {origin!r}")
 
