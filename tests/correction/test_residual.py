@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -32,18 +34,23 @@ def residual_kwargs(forecaster: OperatorForecaster, **changes: object) -> dict[s
     return {"forecaster": forecaster, "kp": 30.0, "kd": 1.25, "horizon": 5, **changes}
 
 
-def test_the_zero_action_sends_the_forecast_pds_packet(forecaster: OperatorForecaster) -> None:
-    plain = view()
-    base = ForecastPD(plain, forecaster, 30.0, 1.25, horizon=5)
-    residual = pmdc.make_env(
+def residual_view(forecaster: OperatorForecaster, **changes: object) -> Any:
+    """``view()`` seen by the residual agent, around a forecast PD at Kp 30, Kd 1.25, horizon 5."""
+    return pmdc.make_env(
         POINT_MASS,
         delay="teleop-90-130",
         method="forecast-residual",
         seed=0,
         operator="human",
-        residual_kwargs=residual_kwargs(forecaster),
+        residual_kwargs=residual_kwargs(forecaster, **changes),
         **TELEOP,
     )
+
+
+def test_the_zero_action_sends_the_forecast_pds_packet(forecaster: OperatorForecaster) -> None:
+    plain = view()
+    base = ForecastPD(plain, forecaster, 30.0, 1.25, horizon=5)
+    residual = residual_view(forecaster)
     observation, info = plain.reset(seed=3)
     augmented, _ = residual.reset(seed=3)
     in_flight = channel_of(plain).max_total_delay  # the longest round trip's packets
@@ -128,15 +135,7 @@ def test_make_env_pairs_the_method_with_its_forecast_pd(forecaster: OperatorFore
 def test_the_hindsight_critic_reads_the_true_state_and_the_packet_its_action_moved(
     forecaster: OperatorForecaster,
 ) -> None:
-    env = pmdc.make_env(
-        POINT_MASS,
-        delay="teleop-90-130",
-        method="forecast-residual",
-        seed=0,
-        operator="human",
-        residual_kwargs=residual_kwargs(forecaster, critic="hindsight"),
-        **TELEOP,
-    )
+    env = residual_view(forecaster, critic="hindsight")
     assert env.critic_dim == 15 + 3 + 3 + 5  # BPQL's teleop critic and the base packet
     rng = np.random.default_rng(2)
     observation, _ = env.reset(seed=2)
@@ -163,10 +162,4 @@ def test_the_hindsight_critic_reads_the_true_state_and_the_packet_its_action_mov
 
 def test_an_unknown_residual_critic_is_refused(forecaster: OperatorForecaster) -> None:
     with pytest.raises(ValueError, match=r"critic must be one of \['view', 'hindsight'\]"):
-        pmdc.make_env(
-            POINT_MASS,
-            delay="teleop-90-130",
-            method="forecast-residual",
-            residual_kwargs=residual_kwargs(forecaster, critic="bpql"),
-            **TELEOP,
-        )
+        residual_view(forecaster, critic="bpql")
