@@ -32,7 +32,12 @@ import numpy as np
 import torch
 
 from pmdc.correction import ForecastPD, ForecastResidual
-from pmdc.experiments.evaluation import episode_seed, evaluate, evaluation_seed
+from pmdc.experiments.evaluation import (
+    episode_seed,
+    evaluate,
+    evaluate_episodes,
+    evaluation_seed,
+)
 from pmdc.experiments.runs import TrainedRun, load_run
 from pmdc.learning.nets import fast_cpu_settings
 
@@ -62,8 +67,10 @@ def compare(directory: Path, further: int = 0) -> dict[str, object]:
                 "training": [episode_seed(seed, n) for n in range(len(errors))][-further:],
             }
             for name, seeds in streams.items():
-                further_rows[f"further_{name}_policy_mm"] = _tracking(env, run.policy, seeds)
-                further_rows[f"further_{name}_zero_mm"] = _tracking(env, lambda _: zero, seeds)
+                for label, policy in (("policy", run.policy), ("zero", lambda _: zero)):
+                    episodes = evaluate_episodes(env, policy, seeds)
+                    error = episodes.summary()["eval_tracking_error"] * 1000
+                    further_rows[f"further_{name}_{label}_mm"] = error
     finally:
         env.close()
     values = {
@@ -124,25 +131,6 @@ def _visited(env: Any, run: TrainedRun) -> tuple[np.ndarray, np.ndarray]:
                 actions.append(taken)
             done = terminated or truncated
     return np.asarray(visited, dtype=np.float32), np.asarray(actions, dtype=np.float32)
-
-
-def _tracking(env: Any, policy: Any, seeds: list[int]) -> float:
-    """The tracking error (mm) over the operator's steps of the episodes of ``seeds``.
-
-    As ``eval_tracking_error`` takes it: the settling steps left out, every other step of every
-    episode counted alike (the training curve's ``mean_tracking_error`` counts them too).
-    """
-    errors = []
-    for seed in seeds:
-        observation, _ = env.reset(seed=seed)
-        done = False
-        while not done:
-            observation, _, terminated, truncated, info = env.step(policy(observation))
-            step = info.get("environment_info")
-            if step is not None and not step["settling"]:
-                errors.append(step["tracking_error"])
-            done = terminated or truncated
-    return float(np.mean(errors)) * 1000
 
 
 def main() -> None:

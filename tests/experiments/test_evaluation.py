@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 import pmdc
-from pmdc.experiments.evaluation import Evaluation, evaluate, evaluation_seed
+from pmdc.experiments.evaluation import (
+    Evaluation,
+    episode_seed,
+    evaluate,
+    evaluate_episodes,
+    evaluation_seed,
+)
 
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
@@ -33,6 +39,19 @@ def test_the_evaluation_measures_at_the_environment_and_round_trips(tmp_path: Pa
 def test_evaluation_seeds_are_held_out_and_repeatable() -> None:
     assert evaluation_seed(0, 0) == evaluation_seed(0, 0)
     assert evaluation_seed(0, 0) != evaluation_seed(1, 0) != evaluation_seed(0, 1)
+
+
+def test_any_episodes_are_measured_as_the_held_out_ones_are() -> None:
+    env = pmdc.make_env("pmdc/LocalRemotePointMass-v0", delay="teleop-90-130", seed=0)
+    action = np.zeros(env.action_space.shape)
+    held_out = evaluate(env, lambda _: action, 2, seed=4)
+    reversed_ = evaluate_episodes(
+        env, lambda _: action, [evaluation_seed(4, 1), evaluation_seed(4, 0)]
+    )
+    np.testing.assert_array_equal(reversed_.rewards, held_out.rewards[::-1])
+    assert reversed_.summary() == pytest.approx(held_out.summary())
+    training = evaluate_episodes(env, lambda _: action, [episode_seed(4, 0)])
+    assert training.summary()["eval_tracking_error"] != held_out.summary()["eval_tracking_error"]
 
 
 def test_the_teleoperation_layout_s_metrics_are_recorded_and_read_back(tmp_path: Path) -> None:

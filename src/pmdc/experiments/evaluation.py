@@ -10,7 +10,7 @@ directory holds them.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,6 +141,17 @@ def evaluate(
         episodes: how many; their seeds are ``evaluation_seed(seed, 0..episodes-1)``.
         seed: the run's seed.
     """
+    return evaluate_episodes(env, policy, [evaluation_seed(seed, n) for n in range(episodes)])
+
+
+def evaluate_episodes(
+    env: Any, policy: Callable[[np.ndarray], np.ndarray], reset_seeds: Sequence[int]
+) -> Evaluation:
+    """As :func:`evaluate`, over the episodes that ``env.reset`` starts from ``reset_seeds``.
+
+    For figures on episodes other than a run's held-out ones (another seed stream, or the run's
+    own training episodes), measured exactly as the run's evaluation measures them.
+    """
     learning = getattr(env, "learn", None)
     if learning is not None:
         env.learn = False
@@ -148,8 +159,8 @@ def evaluate(
     setpoint_errors, settling, remote_success, operator_success, setpoints = [], [], [], [], []
     teleop = False  # the local site of the teleoperation layout reports the packets it sends
     try:
-        for episode in range(episodes):
-            observation, _ = env.reset(seed=evaluation_seed(seed, episode))
+        for reset_seed in reset_seeds:
+            observation, _ = env.reset(seed=reset_seed)
             steps: list[dict[str, Any]] = []
             done = False
             while not done:
