@@ -320,6 +320,24 @@ def test_publishing_leaves_out_unfinished_runs_and_restoring_keeps_the_sweeps_ow
     assert json.loads((running / "pmdc/paper-90-130/seed-0/config.json").read_text()) != {}
 
 
+def test_a_run_trained_again_stays_published_as_it_was_until_it_finishes(
+    finished_sweep: Path, tmp_path: Path
+) -> None:
+    running, published = tmp_path / "running", tmp_path / "results"
+    shutil.copytree(finished_sweep, running, ignore=shutil.ignore_patterns(".lock"))
+    publish(running, published)
+    extended, removed = "sac/paper-90-130/seed-1", "pmdc/paper-90-130/seed-0"
+    before = (published / extended / "summary.json").read_text()
+    (running / extended / "summary.json").unlink()  # as an extended run's training begins
+    shutil.rmtree(running / removed)
+    assert publish(running, published) == len(tiny().jobs()) - 1
+    assert (published / extended / "summary.json").read_text() == before
+    assert not (published / removed).exists()
+    other = tmp_path / "other"
+    publish(running, other)
+    assert not (other / extended).exists()  # nothing was published there before
+
+
 def test_publish_and_restore_refuse_what_is_not_theirs_before_copying(
     finished_sweep: Path, tmp_path: Path
 ) -> None:

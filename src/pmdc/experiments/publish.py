@@ -98,16 +98,19 @@ def publish(sweep: str | os.PathLike[str], destination: str | os.PathLike[str]) 
     """Replace ``destination`` with the record and the finished runs of ``sweep``; how many.
 
     Unfinished runs are left out, so that a grid may be published while it runs; a learned run
-    keeps its ``policy.pt``. The copy is made beside ``destination`` and renamed over it: an
-    error leaves the old one whole.
+    keeps its ``policy.pt``. A run the sweep is training again (a cell extended to more steps)
+    keeps the version ``destination`` has already published of the same grid until the longer
+    one finishes. The copy is made beside ``destination`` and renamed over it: an error leaves
+    the old one whole.
 
     Raises:
         ValueError: if ``sweep`` holds no sweep record.
     """
     sweep, destination = Path(sweep), Path(destination)
-    _checked_sweep("sweep", sweep)
+    grid = _checked_sweep("sweep", sweep)
     _check_apart(("sweep", sweep), ("destination", destination))
     runs = finished_runs(sweep)
+    kept = _published_while_retrained(grid, sweep, destination, runs)
     staging = destination.with_name(destination.name + ".tmp")
     shutil.rmtree(staging, ignore_errors=True)
     try:
@@ -116,12 +119,28 @@ def publish(sweep: str | os.PathLike[str], destination: str | os.PathLike[str]) 
         for run in runs:
             shutil.copytree(sweep / run, staging / run, ignore=_left_out)
             _cut_networks(sweep / run, staging / run)
+        for run in kept:
+            shutil.copytree(destination / run, staging / run)
         shutil.rmtree(destination, ignore_errors=True)
         staging.rename(destination)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    return len(runs)
+    return len(runs) + len(kept)
+
+
+def _published_while_retrained(
+    grid: Grid, sweep: Path, destination: Path, finished: list[Path]
+) -> list[Path]:
+    """The runs ``destination`` published of ``grid`` that ``sweep`` holds unfinished."""
+    try:
+        published, _ = load_sweep(destination)
+    except ValueError:  # no record, or a damaged one: nothing of it is kept
+        return []
+    if published.name != grid.name:
+        return []
+    done = set(finished)
+    return [run for run in finished_runs(destination) if run not in done and (sweep / run).is_dir()]
 
 
 def restore(published: str | os.PathLike[str], sweep: str | os.PathLike[str]) -> int:
