@@ -7,7 +7,12 @@ from pathlib import Path
 import pytest
 
 from pmdc.experiments.evaluation import evaluate
-from pmdc.experiments.forecasting import ForecastPDRunConfig, replay, run_forecast_pd
+from pmdc.experiments.forecasting import (
+    ForecastPDRunConfig,
+    UnbufferedForecastPDRunConfig,
+    replay,
+    run_forecast_pd,
+)
 from pmdc.experiments.grids import GRIDS
 from pmdc.experiments.runs import load_run
 from pmdc.experiments.settings import SystemConfig
@@ -15,7 +20,9 @@ from pmdc.experiments.settings import SystemConfig
 POINT_MASS = "pmdc/LocalRemotePointMass-v0"
 
 
-def _config(**changes: object) -> ForecastPDRunConfig:
+def _config(
+    row: type[ForecastPDRunConfig] = ForecastPDRunConfig, **changes: object
+) -> ForecastPDRunConfig:
     settings: dict[str, object] = {
         "env_id": POINT_MASS,
         "delay": "teleop-90-130",
@@ -28,7 +35,7 @@ def _config(**changes: object) -> ForecastPDRunConfig:
         "eval_episodes": 2,
         "env": SystemConfig(operator="human"),
     }
-    return ForecastPDRunConfig(**{**settings, **changes})  # type: ignore[arg-type]
+    return row(**{**settings, **changes})  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +62,31 @@ def test_a_row_is_tuned_on_its_grids_and_replays_its_own_evaluation(finished_row
     assert saved["env"]["observation"] == "scene"  # the forecaster reads the scene
     env, policy = replay(_config(), finished_row)
     try:
+        again = evaluate(env, policy, 2, seed=0)
+    finally:
+        env.close()
+    assert again.summary()["eval_tracking_error"] == summary["eval_tracking_error"]
+
+
+def test_the_unbuffered_row_holds_the_newest_packet_and_is_tuned_alike(
+    finished_row: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "pd-forecast-hold"
+    config = _config(UnbufferedForecastPDRunConfig)
+    run_forecast_pd(config, out)
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["method"] == "pd-forecast-hold" and saved["env"]["controller"] == "hold"
+    buffered = json.loads((finished_row / "config.json").read_text())
+    assert {**saved, "method": "pd-forecast", "env": buffered["env"]} == buffered
+    summary = json.loads((out / "summary.json").read_text())
+    tried = [point[0] for point in summary["horizon_tuning"]]
+    assert tried == [
+        point[0]
+        for point in json.loads((finished_row / "summary.json").read_text())["horizon_tuning"]
+    ]
+    env, policy = replay(config, out)
+    try:
+        assert env.unwrapped.controller.name == "hold"
         again = evaluate(env, policy, 2, seed=0)
     finally:
         env.close()
@@ -101,3 +133,11 @@ def test_a_grid_gets_a_forecast_row_per_delay_and_seed() -> None:
     assert len(rows) == 8 and all(isinstance(job.config, ForecastPDRunConfig) for job in rows)
     assert rows[0].name == "pd-forecast/teleop-90-130/seed-0" and rows[0].steps is None
     assert {job.config.env.operator for job in rows} == {"human"}
+
+
+def test_a_grid_gets_an_unbuffered_forecast_row_beside_the_buffered_one() -> None:
+    grid = dataclasses.replace(GRIDS["teleop"], pd_controllers=("forecast", "forecast+hold"))
+    rows = {job.name: job.config for job in grid.jobs(1) if "teleop-90-130" in job.name}
+    held = rows["pd-forecast-hold/teleop-90-130/seed-0"]
+    assert isinstance(held, UnbufferedForecastPDRunConfig) and held.env.controller == "hold"
+    assert type(rows["pd-forecast/teleop-90-130/seed-0"]) is ForecastPDRunConfig

@@ -27,15 +27,16 @@ def test_the_teleop_grid_puts_the_constant_delay_methods_behind_the_playout_buff
     teleop = GRIDS["teleop"]
     assert teleop.delays == ("teleop-90-130", "teleop-170-210", "teleop-250-290", "teleop-wifi")
     jobs = {job.name: job.config for job in teleop.jobs(1)}
-    assert len(jobs) == 4 * (6 + 6)  # the reference rows and the learners, per delay
+    assert len(jobs) == 4 * (7 + 6)  # the reference rows and the learners, per delay
+    forecasting = ("pd-predictive", "pd-forecast", "pd-forecast-hold")
     for name, config in jobs.items():
         method = name.split("/")[0]
-        classical = method.startswith("pd") and method not in ("pd-predictive", "pd-forecast")
+        classical = method.startswith("pd") and method not in forecasting
         assert config.env.command == ("gains" if classical else "gains+setpoint")
         assert config.env.operator == "human"
-        if method in ("pmdc", "pmdc-absp", "bpql", "pd-predictive"):
+        if method in ("pmdc", "pmdc-absp", "bpql", "pd-predictive", "pd-forecast"):
             assert config.env.controller == "buffer"
-        elif not method.startswith("pd"):
+        elif not method.startswith("pd") or method == "pd-forecast-hold":
             assert config.env.controller == "hold"
 
 

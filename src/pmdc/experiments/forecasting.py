@@ -1,7 +1,9 @@
-"""The forecast PD's reference row: a directly learnt forecast of the operator as the setpoint.
+"""The forecast PD's reference rows: a directly learnt forecast of the operator as the setpoint.
 
-:class:`pmdc.correction.ForecastPD` run as a sweep's row (``pd-forecast``), as the predictive
-PD's row runs (:mod:`pmdc.experiments.predictive`). Behind the playout buffer, per seed:
+:class:`pmdc.correction.ForecastPD` run as a sweep's row, as the predictive PD's row runs
+(:mod:`pmdc.experiments.predictive`): behind the playout buffer (``pd-forecast``,
+:class:`ForecastPDRunConfig`), or with none, the remote holding the newest packet that has
+arrived (``pd-forecast-hold``, :class:`UnbufferedForecastPDRunConfig`). Per seed:
 
 1. the local site records ``record_episodes`` operator episodes (the learned runs' training
    episodes; 222 of 90 steps are the 20,000 agent steps the predictive row's ensemble learns
@@ -23,7 +25,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -46,8 +48,10 @@ from pmdc.experiments.settings import SystemConfig
 from pmdc.learning.nets import fast_cpu_settings
 from pmdc.validation import check_integer
 
-#: The row's name in a sweep and its ``config.json``'s method.
+#: The buffered row's name in a sweep and its ``config.json``'s method.
 ROW = "pd-forecast"
+#: The unbuffered row's.
+UNBUFFERED_ROW = "pd-forecast-hold"
 #: The fitted forecaster's state in the run directory (to replay the row: :func:`replay`).
 FORECASTER = "forecaster.pt"
 
@@ -68,8 +72,14 @@ class ForecastPDRunConfig:
         gradient_steps: the forecaster's gradient steps.
         extra_horizon: horizons forecast past the landing's (steps, >= 0).
         env: the system's settings; the row itself sets ``command="gains+setpoint"``,
-            ``controller="buffer"`` and ``observation="scene"`` (the forecaster reads the scene).
+            ``controller`` (the class's: ``"buffer"`` here) and ``observation="scene"`` (the
+            forecaster reads the scene).
     """
+
+    #: The row's name in a sweep and its ``config.json``'s method.
+    row: ClassVar[str] = ROW
+    #: The remote's rule for the packets that arrive (:data:`~pmdc.envs.teleop.CONTROLLERS`).
+    controller: ClassVar[str] = "buffer"
 
     delay: str = "teleop-90-130"
     seed: int = 0
@@ -86,11 +96,16 @@ class ForecastPDRunConfig:
     def __post_init__(self) -> None:
         check_buffered_row(self, "a forecast PD", ("record_episodes", "gradient_steps"))
         check_integer("extra_horizon", self.extra_horizon, minimum=0)
-        object.__setattr__(self, "env", dataclasses.replace(self.env, observation="scene"))
+        system = dataclasses.replace(self.env, observation="scene", controller=self.controller)
+        object.__setattr__(self, "env", system)
 
     @property
     def alpha(self) -> int:
-        """The steps a packet takes behind the playout buffer: the forward link's largest."""
+        """The steps a packet takes behind the playout buffer: the forward link's largest.
+
+        The landing's horizon ``alpha + 1`` is where the gains are tuned, with or without the
+        buffer: the furthest a packet can land.
+        """
         spec = parse_delay(self.delay)
         action, _ = spec.distributions(self.env.control_period_ms)
         steps = constant_delay_steps(action, spec.action_loss, playout=True)
@@ -99,7 +114,23 @@ class ForecastPDRunConfig:
 
     def as_dict(self) -> dict[str, Any]:
         """The resolved configuration, as ``config.json`` stores it (``method`` is the row's)."""
-        return {"method": ROW, **dataclasses.asdict(self)}
+        return {"method": self.row, **dataclasses.asdict(self)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class UnbufferedForecastPDRunConfig(ForecastPDRunConfig):
+    """The forecast PD's row with no playout buffer: the remote holds the newest packet.
+
+    Behind the buffer every packet lands ``alpha`` steps after it left, the forward link's
+    largest delay. Without it a packet lands as soon as it arrives, and one overtaken by a
+    younger packet is dropped (the channel's rule), so the packet the remote holds is mostly
+    younger than that. The gains and the horizon are tuned as the buffered row's are (the
+    horizon's tuning finds the packets' typical age); the forward link must still be one a
+    buffer could make constant, which bounds the horizons to forecast.
+    """
+
+    row: ClassVar[str] = UNBUFFERED_ROW
+    controller: ClassVar[str] = "hold"
 
 
 def run_forecast_pd(config: ForecastPDRunConfig, out: str | os.PathLike[str]) -> dict[str, Any]:

@@ -37,7 +37,7 @@ import pmdc
 from pmdc.delays import PRESETS, DelaySpec, parse_delay
 from pmdc.envs.teleop import CONTROLLERS
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, FixedGainRunConfig
-from pmdc.experiments.forecasting import ForecastPDRunConfig
+from pmdc.experiments.forecasting import ForecastPDRunConfig, UnbufferedForecastPDRunConfig
 from pmdc.experiments.predictive import PredictivePDRunConfig
 from pmdc.experiments.settings import SystemConfig
 from pmdc.experiments.train import RunConfig
@@ -51,7 +51,7 @@ MAX_SEEDS = 1_000
 #: The reference rows a grid's ``pd_controllers`` may name: the remote's classical rules, the
 #: predictive PD (:mod:`pmdc.experiments.predictive`) and the forecast PD
 #: (:mod:`pmdc.experiments.forecasting`).
-PD_CONTROLLERS = (*CONTROLLERS, "predictive", "forecast")
+PD_CONTROLLERS = (*CONTROLLERS, "predictive", "forecast", "forecast+hold")
 
 #: Grid settings a sweep may change between sessions: they do not alter what its runs learn.
 RESUMABLE_CHANGES = ("checkpoint_every",)
@@ -96,7 +96,8 @@ class Grid:
         pd_tuning_episodes: its episodes per grid point.
         pd_controllers: the remote's classical rules (:data:`~pmdc.envs.teleop.CONTROLLERS`)
             that get a fixed-gain PD row each, ``predictive`` for the predictive PD's row
-            (:mod:`pmdc.experiments.predictive`) and ``forecast`` for the forecast PD's
+            (:mod:`pmdc.experiments.predictive`), ``forecast`` for the forecast PD's behind the
+            playout buffer and ``forecast+hold`` for the forecast PD's without it
             (:mod:`pmdc.experiments.forecasting`): ``hold`` is the row ``pd``, any other the row
             ``pd-<name>`` (``+`` written ``-``); rows other than ``hold`` need every delay in
             the teleoperation layout.
@@ -285,6 +286,8 @@ class Grid:
             return PredictivePDRunConfig(**tuning, env=system)
         if controller == "forecast":
             return ForecastPDRunConfig(**tuning, env=system)
+        if controller == "forecast+hold":
+            return UnbufferedForecastPDRunConfig(**tuning, env=system)
         # A fixed-gain row commands its gains alone, whatever the learners do.
         fixed = dataclasses.replace(system, controller=controller, command="gains")
         return FixedGainRunConfig(**tuning, env=fixed)

@@ -44,6 +44,7 @@ LABELS = {
     "pd-buffer-extrapolation": "PD, buffer + extrapolation",
     "pd-predictive": "predictive PD (ensemble, buffer)",
     "pd-forecast": "forecast PD (direct forecast, buffer)",
+    "pd-forecast-hold": "forecast PD (direct forecast, hold)",
 }
 
 
