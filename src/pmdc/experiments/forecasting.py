@@ -145,7 +145,7 @@ def run_forecast_pd(config: ForecastPDRunConfig, out: str | os.PathLike[str]) ->
         with reference_directory(config.as_dict(), out) as directory:
             start = time.perf_counter()
             forecaster, losses = _fit(env, config)
-            tuned = _tune(env, forecaster, config)
+            tuned = tune(env, forecaster, config)
             policy = ForecastPD(env, forecaster, tuned["kp"], tuned["kd"], tuned["horizon"])
             figures = {
                 "record_episodes": config.record_episodes,
@@ -190,7 +190,7 @@ def fit_and_tune(config: ForecastPDRunConfig) -> tuple[OperatorForecaster, dict[
     env = _make_env(config)
     try:
         forecaster, _ = _fit(env, config)
-        return forecaster, _tune(env, forecaster, config)
+        return forecaster, tune(env, forecaster, config)
     finally:
         env.close()
 
@@ -230,7 +230,7 @@ def _fit(env: Any, config: ForecastPDRunConfig) -> tuple[OperatorForecaster, lis
     return forecaster, losses
 
 
-def _tune(env: Any, forecaster: OperatorForecaster, config: ForecastPDRunConfig) -> dict[str, Any]:
+def tune(env: Any, forecaster: OperatorForecaster, config: ForecastPDRunConfig) -> dict[str, Any]:
     """The gains at the landing's horizon, then the horizon at those gains.
 
     On the classical rows' tuning episodes; every point's error is kept (``gains_tuning``:
