@@ -118,7 +118,7 @@ def test_the_tracking_error_is_split_at_the_setpoint(tmp_path: Path) -> None:
     run = Run("sac", DELAY, 0, tmp_path, "finished", summary={})
     assert setpoint_errors(run) == pytest.approx((0.01, 0.02))
     cells = Cells([run], seeds=1)
-    assert table_setpoint(GRID, cells)[-1] == "| forecast PD (direct forecast, buffer) | – |"
+    assert table_setpoint(GRID, cells)[-1] == "| forecast PD (direct forecast, hold) | – |"
     assert "| SAC | 10.0 / 20.0 |" in table_setpoint(GRID, cells)
     assert setpoint_errors(Run("sac", DELAY, 0, tmp_path / "none", "finished")) is None
 
