@@ -43,7 +43,7 @@ def compare(config: ForecastPDRunConfig, delay: str, run: Path) -> dict[str, Any
         env.close()
     fields = {field.name: getattr(config, field.name) for field in dataclasses.fields(config)}
     unbuffered = UnbufferedForecastPDRunConfig(**fields)
-    env, _ = forecasting.replay(unbuffered, run)
+    env = forecasting.make_row_env(unbuffered)
     try:
         tuned = forecasting.tune(env, buffered.forecaster, unbuffered)
         held = ForecastPD(env, buffered.forecaster, tuned["kp"], tuned["kd"], tuned["horizon"])

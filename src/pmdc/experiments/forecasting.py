@@ -94,9 +94,10 @@ class ForecastPDRunConfig:
     env: SystemConfig = field(default_factory=SystemConfig)
 
     def __post_init__(self) -> None:
-        check_buffered_row(self, "a forecast PD", ("record_episodes", "gradient_steps"))
+        counts = ("record_episodes", "gradient_steps")
+        check_buffered_row(self, "a forecast PD", counts, controller=self.controller)
         check_integer("extra_horizon", self.extra_horizon, minimum=0)
-        system = dataclasses.replace(self.env, observation="scene", controller=self.controller)
+        system = dataclasses.replace(self.env, observation="scene")
         object.__setattr__(self, "env", system)
 
     @property
@@ -140,7 +141,7 @@ def run_forecast_pd(config: ForecastPDRunConfig, out: str | os.PathLike[str]) ->
         ValueError: for a directory that holds another run, before any step runs.
     """
     fast_cpu_settings()
-    env = _make_env(config)
+    env = make_row_env(config)
     try:
         with reference_directory(config.as_dict(), out) as directory:
             start = time.perf_counter()
@@ -174,7 +175,7 @@ def replay(
             f"run {str(run)!r} is not a finished forecast PD row (it lacks {', '.join(missing)})"
         )
     summary = read_json(Path(run) / SUMMARY)
-    env = _make_env(config, **env_kwargs)
+    env = make_row_env(config, **env_kwargs)
     forecaster = _forecaster(env, config)
     forecaster.load_state_dict(torch.load(Path(run) / FORECASTER, weights_only=False))
     return env, ForecastPD(env, forecaster, summary["kp"], summary["kd"], summary["horizon"])
@@ -187,7 +188,7 @@ def fit_and_tune(config: ForecastPDRunConfig) -> tuple[OperatorForecaster, dict[
     the base of a ``forecast-residual`` run (:mod:`pmdc.experiments.residual`).
     """
     fast_cpu_settings()
-    env = _make_env(config)
+    env = make_row_env(config)
     try:
         forecaster, _ = _fit(env, config)
         return forecaster, tune(env, forecaster, config)
@@ -197,14 +198,15 @@ def fit_and_tune(config: ForecastPDRunConfig) -> tuple[OperatorForecaster, dict[
 
 def make_forecaster(config: ForecastPDRunConfig) -> OperatorForecaster:
     """An untrained forecaster of the row's shape (to load a fitted one's state into)."""
-    env = _make_env(config)
+    env = make_row_env(config)
     try:
         return _forecaster(env, config)
     finally:
         env.close()
 
 
-def _make_env(config: ForecastPDRunConfig, **env_kwargs: Any) -> Any:
+def make_row_env(config: ForecastPDRunConfig, **env_kwargs: Any) -> Any:
+    """The row's system at its delay and seed; ``env_kwargs`` go to :func:`pmdc.make_env`."""
     return pmdc.make_env(
         config.env_id,
         delay=config.delay,

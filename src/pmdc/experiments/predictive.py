@@ -107,7 +107,12 @@ class PredictivePDRunConfig:
 
 
 def check_buffered_row(
-    config: Any, what: str, counts: Sequence[str] = (), grids: Sequence[str] = ()
+    config: Any,
+    what: str,
+    counts: Sequence[str] = (),
+    grids: Sequence[str] = (),
+    *,
+    controller: str = "buffer",
 ) -> None:
     """Check and complete a buffered model-based row's settings, before anything runs.
 
@@ -115,7 +120,8 @@ def check_buffered_row(
     layout whose forward link a playout buffer makes constant, a known system, a seed, the
     episode counts and ``counts`` at least 1, the gain grids and ``grids`` non-empty, every gain
     pair within the bounds. The delay's text replaces its name, and the system's settings get
-    ``command="gains+setpoint"`` and ``controller="buffer"``.
+    ``command="gains+setpoint"`` and the remote's rule ``controller`` (the buffer's unless a
+    row says otherwise: the unbuffered forecast PD's is ``"hold"``).
 
     Raises:
         ValueError: naming the setting, its value and what is allowed.
@@ -128,7 +134,7 @@ def check_buffered_row(
         )
     check_method_delay("pmdc", spec, config.env.control_period_ms, "buffer")
     object.__setattr__(config, "delay", spec.text)
-    env = dataclasses.replace(config.env, command="gains+setpoint", controller="buffer")
+    env = dataclasses.replace(config.env, command="gains+setpoint", controller=controller)
     object.__setattr__(config, "env", env)
     if config.env_id not in pmdc.ENV_IDS:
         raise ValueError(f"env_id must be one of {list(pmdc.ENV_IDS)}, got {config.env_id!r}")
