@@ -10,6 +10,7 @@ from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.grids import GRIDS
 from pmdc.experiments.report import Run
 from pmdc.experiments.report.collect import Cells
+from pmdc.experiments.report.figures import _curve
 from pmdc.experiments.report.statistics import iqm
 from pmdc.experiments.report.teleop import (
     against,
@@ -163,6 +164,16 @@ def test_the_training_table_shows_whether_a_curve_still_falls() -> None:
     }
     assert rows["SAC"].endswith("| -20 | yes | 70 |")
     assert table_training(GRID, Cells([], 5)) == []
+
+
+def test_a_curve_leaves_out_the_episode_that_ends_past_the_runs_steps() -> None:
+    # A run of 800 steps whose last episode ends at 900, in a grid drawn to 1,600 steps: the
+    # episode past the end is no bin of its own, and an episode ending on an edge is the bin's
+    # before it.
+    run = dataclasses.replace(_trained("sac", 0, [0.1] * 8 + [0.5], steps=900), steps=800)
+    curve = -_curve(run, np.linspace(0, 1600, 9))
+    assert curve[:4] == pytest.approx([0.1] * 4)
+    assert np.isnan(curve[4:]).all()
 
 
 @pytest.mark.parametrize(

@@ -25,10 +25,20 @@ from pmdc.experiments.rundir import (
 
 
 def _curve(run: Run, edges: np.ndarray) -> np.ndarray:
-    """``-mean_tracking_error`` averaged within each step bin (NaN where a bin is empty)."""
+    """``-mean_tracking_error`` averaged within each step bin (NaN where a bin is empty).
+
+    An episode counts in the bin its last step falls in, ``(start, end]``. The episode that ends
+    past the steps the sweep asks of the run (an episode runs to its end) is left out, as the
+    extension rule's curve leaves it (:func:`~pmdc.experiments.extension.training_curve`): in a
+    grid whose extended cells draw the axis further, it would be a bin of its own past the
+    run's end.
+    """
     steps = np.array([float(row["env_steps"]) for row in run.metrics])
     reward = -np.array([float(row["mean_tracking_error"]) for row in run.metrics])
-    index = np.digitize(steps, edges[1:-1])
+    if run.steps is not None:
+        within = steps <= run.steps
+        steps, reward = steps[within], reward[within]
+    index = np.digitize(steps - 1, edges[1:-1])
     return np.array(
         [reward[index == k].mean() if np.any(index == k) else np.nan for k in range(len(edges) - 1)]
     )
@@ -72,6 +82,7 @@ def _finish_training_axis(
     if shown:
         axis.set_ylim(*_fitted_limits(np.concatenate(shown), least))
     axis.set_xlabel("training steps")
+    axis.xaxis.set_major_formatter(lambda steps, _: f"{steps / 1000:g}k" if steps else "0")
     axis.set_ylabel(ylabel)
     axis.grid(alpha=0.3)
     if axis.get_legend_handles_labels()[0]:
