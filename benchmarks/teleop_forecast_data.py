@@ -67,27 +67,24 @@ def main() -> None:
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
-    grid, seeds, _ = collect(args.sweep)
-    unknown = [delay for delay in args.delays if delay not in grid.delays]
-    if unknown:
-        parser.error(f"--delays must be among {list(grid.delays)}, got {unknown}")
     if args.json is not None and not args.json.parent.is_dir():
         parser.error(f"--json's folder {str(args.json.parent)!r} does not exist")
+    grid, seeds, _ = collect(args.sweep)
+    try:
+        found = forecasting.finished_rows(grid, seeds, args.sweep, args.row, args.delays)
+    except ValueError as error:
+        parser.error(str(error))
+    if not found:
+        parser.error(f"no finished {args.row} row at {args.delays} in {args.sweep}")
     rows: list[dict[str, Any]] = []
     changes: dict[str, list[float]] = {delay: [] for delay in args.delays}
-    for job in grid.jobs(seeds):
-        method, delay, _ = job.name.split("/")
-        run = args.sweep / job.name
-        if method != args.row or delay not in args.delays or not is_finished(run):
-            continue
-        assert isinstance(job.config, ForecastPDRunConfig)
-        row = {"delay": delay, **refit(job.config, run, args.episodes, args.out / job.name)}
+    for delay, config, run in found:
+        out = args.out / run.relative_to(args.sweep)
+        row = {"delay": delay, **refit(config, run, args.episodes, out)}
         rows.append(row)
         before, after = row["tracking_mm"]
         changes[delay].append(after / before - 1)
         print(json.dumps(row), flush=True)
-    if not rows:
-        parser.error(f"no finished {args.row} row at {args.delays} in {args.sweep}")
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
     for delay, change in changes.items():

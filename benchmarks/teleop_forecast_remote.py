@@ -29,7 +29,7 @@ from pmdc.experiments import forecasting
 from pmdc.experiments.evaluation import evaluate
 from pmdc.experiments.forecasting import ForecastPDRunConfig, UnbufferedForecastPDRunConfig
 from pmdc.experiments.report import collect
-from pmdc.experiments.rundir import SUMMARY, is_finished, read_json
+from pmdc.experiments.rundir import SUMMARY, read_json
 from pmdc.learning.nets import fast_cpu_settings
 
 
@@ -71,27 +71,23 @@ def main() -> None:
     parser.add_argument("--delays", nargs="+", required=True, help="some of the sweep's delays")
     parser.add_argument("--json", type=Path, help="also write the rows to this file")
     args = parser.parse_args()
-    grid, seeds, _ = collect(args.sweep)
-    unknown = [delay for delay in args.delays if delay not in grid.delays]
-    if unknown:
-        parser.error(f"--delays must be among {list(grid.delays)}, got {unknown}")
     if args.json is not None and not args.json.parent.is_dir():
         parser.error(f"--json's folder {str(args.json.parent)!r} does not exist")
+    grid, seeds, _ = collect(args.sweep)
+    try:
+        found = forecasting.finished_rows(grid, seeds, args.sweep, forecasting.ROW, args.delays)
+    except ValueError as error:
+        parser.error(str(error))
+    if not found:
+        parser.error(f"no finished {forecasting.ROW} row at {args.delays} in {args.sweep}")
     fast_cpu_settings()
     rows: list[dict[str, Any]] = []
     changes: dict[str, list[float]] = {delay: [] for delay in args.delays}
-    for job in grid.jobs(seeds):
-        method, delay, _ = job.name.split("/")
-        run = args.sweep / job.name
-        if method != forecasting.ROW or delay not in args.delays or not is_finished(run):
-            continue
-        assert isinstance(job.config, ForecastPDRunConfig)
-        row = compare(job.config, delay, run)
+    for delay, config, run in found:
+        row = compare(config, delay, run)
         rows.append(row)
         changes[delay].append(row["hold_mm"] / row["buffer_mm"] - 1)
         print(json.dumps(row), flush=True)
-    if not rows:
-        parser.error(f"no finished {forecasting.ROW} row at {args.delays} in {args.sweep}")
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
     for delay, change in changes.items():

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ from pmdc.experiments.evaluation import evaluate
 from pmdc.experiments.forecasting import (
     ForecastPDRunConfig,
     UnbufferedForecastPDRunConfig,
+    finished_rows,
     replay,
     run_forecast_pd,
 )
@@ -141,3 +143,26 @@ def test_a_grid_gets_an_unbuffered_forecast_row_beside_the_buffered_one() -> Non
     held = rows["pd-forecast-hold/teleop-90-130/seed-0"]
     assert isinstance(held, UnbufferedForecastPDRunConfig) and held.env.controller == "hold"
     assert type(rows["pd-forecast/teleop-90-130/seed-0"]) is ForecastPDRunConfig
+
+
+def test_a_sweeps_finished_rows_are_found_by_row_and_delay(
+    finished_row: Path, tmp_path: Path
+) -> None:
+    grid = dataclasses.replace(GRIDS["teleop"], pd_controllers=("forecast", "forecast+hold"))
+    shutil.copytree(finished_row, tmp_path / "pd-forecast/teleop-170-210/seed-1")
+    (tmp_path / "pd-forecast/teleop-90-130/seed-0").mkdir(parents=True)  # begun, not finished
+    [(delay, config, run)] = finished_rows(grid, 2, tmp_path, "pd-forecast", ["teleop-170-210"])
+    assert (delay, config.seed, run) == (
+        "teleop-170-210",
+        1,
+        tmp_path / "pd-forecast/teleop-170-210/seed-1",
+    )
+    assert type(config) is ForecastPDRunConfig
+    assert finished_rows(grid, 2, tmp_path, "pd-forecast-hold", ["teleop-170-210"]) == []
+    assert finished_rows(grid, 2, tmp_path, "pd-forecast", ["teleop-90-130"]) == []
+    with pytest.raises(ValueError, match=r"delays must be among .*, got \['paper-90-130'\]"):
+        finished_rows(grid, 2, tmp_path, "pd-forecast", ["paper-90-130"])
+    with pytest.raises(
+        ValueError, match="row must be 'pd-forecast' or 'pd-forecast-hold', got 'pd'"
+    ):
+        finished_rows(grid, 2, tmp_path, "pd", ["teleop-90-130"])

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -43,7 +44,7 @@ from pmdc.envs.base import LocalRemoteEnv
 from pmdc.experiments.baseline import KD_GRID, KP_GRID, reference_directory, run_episodes
 from pmdc.experiments.evaluation import episode_seed
 from pmdc.experiments.predictive import check_buffered_row, finish_model_row, tune_gains_then
-from pmdc.experiments.rundir import SUMMARY, read_json
+from pmdc.experiments.rundir import SUMMARY, is_finished, read_json
 from pmdc.experiments.settings import SystemConfig
 from pmdc.learning.nets import fast_cpu_settings
 from pmdc.validation import check_integer
@@ -179,6 +180,32 @@ def replay(
     forecaster = _forecaster(env, config)
     forecaster.load_state_dict(torch.load(Path(run) / FORECASTER, weights_only=False))
     return env, ForecastPD(env, forecaster, summary["kp"], summary["kd"], summary["horizon"])
+
+
+def finished_rows(
+    grid: Any, seeds: int, sweep: str | os.PathLike[str], row: str, delays: Sequence[str]
+) -> list[tuple[str, ForecastPDRunConfig, Path]]:
+    """A sweep's finished runs of the forecast PD's ``row`` at ``delays``, in the grid's order.
+
+    ``grid`` and ``seeds`` are the sweep's (:func:`pmdc.experiments.sweep.load_sweep`); each
+    run is given as its delay, its configuration and its directory under ``sweep``.
+
+    Raises:
+        ValueError: for a row that is not a forecast PD's or a delay the grid lacks.
+    """
+    if row not in (ROW, UNBUFFERED_ROW):
+        raise ValueError(f"row must be {ROW!r} or {UNBUFFERED_ROW!r}, got {row!r}")
+    unknown = [delay for delay in delays if delay not in grid.delays]
+    if unknown:
+        raise ValueError(f"delays must be among {list(grid.delays)}, got {unknown}")
+    found = []
+    for job in grid.jobs(seeds):
+        method, delay, _ = job.name.split("/")
+        run = Path(sweep) / job.name
+        if method == row and delay in delays and is_finished(run):
+            assert isinstance(job.config, ForecastPDRunConfig)
+            found.append((delay, job.config, run))
+    return found
 
 
 def fit_and_tune(config: ForecastPDRunConfig) -> tuple[OperatorForecaster, dict[str, Any]]:
