@@ -128,6 +128,22 @@ def test_the_first_pack_that_fits_starts_and_one_that_fits_in_part_is_split(swee
     assert [pack[0].name for pack in queue] == [f"pmdc/{CELL}/seed-2", f"pd/{CELL}/seed-2"]
 
 
+def test_each_run_held_back_is_told_once_with_what_it_needs(sweep: Path) -> None:
+    job = {job.name: job for job in jobs_of()}
+    queue = [[job[f"sac/{CELL}/seed-1"], job[f"sac/{CELL}/seed-2"]], [job[f"pmdc/{CELL}/seed-2"]]]
+    held: list[tuple[str, float, float]] = []
+    at = datetime.now().astimezone() + timedelta(seconds=30)
+    deadline = Deadline(at, sweep, jobs_of(), lambda job, *times: held.append((job.name, *times)))
+    assert names(deadline.take(queue)) == [f"sac/{CELL}/seed-1"]  # 22 of its 44 s fit
+    assert [(name, needs) for name, needs, left in held] == [(f"sac/{CELL}/seed-2", 22.0)]
+    assert 0 < held[0][2] <= 30
+    assert names(deadline.take(queue)) == [f"sac/{CELL}/seed-2"]
+    assert deadline.take(queue) is None  # PMDC's 44 s do not fit: told once, however asked
+    assert deadline.take(queue) is None
+    assert [name for name, needs, left in held] == [f"sac/{CELL}/seed-2", f"pmdc/{CELL}/seed-2"]
+    assert held[1][1] == pytest.approx(44.0)
+
+
 def test_a_split_pack_starts_the_seeds_furthest_on(sweep: Path) -> None:
     job = {job.name: job for job in jobs_of()}
     for seed, ends in ((1, (100,)), (2, (300, 560, 1_000))):
@@ -183,6 +199,7 @@ def test_reproduce_says_what_it_left_and_refuses_a_bad_deadline_first(
     write_run(out / f"sac/{CELL}/seed-0", summary={"steps": 1_100, "wall_time": 1e6})
     assert main([*command, "--until", "23:59"]) == 0
     printed = capsys.readouterr().out
+    assert re.search(rf"waiting sac/{CELL}/seed-1: needs about 1000000 s, \d+ s left", printed)
     assert f"deferred sac/{CELL}/seed-1" in printed
     assert "3 of 4 runs finished" in printed
     assert "1 runs not begun: they would not end before 23:59" in printed

@@ -18,7 +18,9 @@ or its reference row's median wall time. A split pack keeps the seeds with the f
 left. A row with no finished run yet is charged the costliest measured row of its kind (learned
 or reference); a pack of a sweep that has measured nothing of its kind starts, since nothing
 says it will not fit, as long as the deadline has not passed. A pack already running is not
-stopped at the deadline.
+stopped at the deadline. The first time a run is held back, ``on_hold`` is told (``pmdc
+reproduce`` prints a ``waiting`` line), so that a sweep stopped before its end still says which
+runs it left.
 
 The estimate leaves out a process's start and a run's final evaluation, and seeds trained
 together cost a little more each in a smaller pack than in the cells of five that measure
@@ -29,7 +31,7 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import date, datetime, timedelta, tzinfo
 from datetime import time as time_of_day
 from pathlib import Path
@@ -84,11 +86,21 @@ class Deadline:
         at: the deadline.
         root: the sweep directory.
         jobs: every job of the sweep, finished or not: the finished ones measure the costs.
+        on_hold: called once for each run first held back, with the seconds its part of the
+            pack would take and those left before ``at``.
     """
 
-    def __init__(self, at: datetime, root: str | Path, jobs: Sequence[Job]) -> None:
+    def __init__(
+        self,
+        at: datetime,
+        root: str | Path,
+        jobs: Sequence[Job],
+        on_hold: Callable[[Job, float, float], None] | None = None,
+    ) -> None:
         self.at, self.root = at.timestamp(), Path(root)
         self.runs = [(job.name, job.steps) for job in jobs]
+        self.on_hold = on_hold or (lambda job, needs, left: None)
+        self.held: set[str] = set()
 
     def take(self, queue: list[list[Job]]) -> list[Job] | None:
         """Remove from ``queue`` and return the first pack that fits, or ``None``.
@@ -108,8 +120,18 @@ class Deadline:
                     if size == len(pack):
                         return queue.pop(index)
                     queue[index] = pack[size:]
+                    self._hold(pack[size:], costs, left)
                     return pack[:size]
+            self._hold(pack, costs, left)
         return None
+
+    def _hold(self, pack: Sequence[Job], costs: MeasuredCosts, left: float) -> None:
+        """Tell ``on_hold`` of the runs of ``pack`` not held back before."""
+        needs = self.seconds(pack, costs) or 0.0  # held: so it was measured
+        for job in pack:
+            if job.name not in self.held:
+                self.held.add(job.name)
+                self.on_hold(job, needs, left)
 
     def seconds(self, pack: Sequence[Job], costs: MeasuredCosts) -> float | None:
         """The wall time ``pack`` needs at ``costs``; ``None``: nothing of its kind measured."""

@@ -67,7 +67,9 @@ class Outcome:
     """What became of a job.
 
     ``done`` (run now), ``skipped`` (finished before), ``failed``, or ``deferred`` (not begun:
-    it would not have ended before the sweep's deadline).
+    it would not have ended before the sweep's deadline). While a sweep runs, a run the deadline
+    holds back is also reported ``waiting``, with the ``seconds`` its part of the pack needs
+    (``error`` says it, and the time left); its outcome at the end is one of the others.
     """
 
     name: str
@@ -469,18 +471,23 @@ def _run_jobs(
         slots = workers or 1  # a cluster's size is not known before it starts
         runner = _run_ray
     queue = pack_jobs(in_grid_order(pending, list(current.values())), slots, seeds_per_process)
-    waiting = {job.name for job in pending}
-    take = _first if until is None else Deadline(until, root, list(current.values())).take
+    unfinished = {job.name for job in pending}
+
+    def hold(job: Job, needs: float, left: float) -> None:
+        why = f"needs about {needs:.0f} s, {left:.0f} s left before the deadline"
+        report(Outcome(job.name, "waiting", needs, why))
+
+    take = _first if until is None else Deadline(until, root, list(current.values()), hold).take
     for outcome in runner(queue, root, workers, address, take):
         outcomes[outcome.name] = outcome
         report(outcome)
-        waiting.discard(outcome.name)
+        unfinished.discard(outcome.name)
         cell = cell_of(outcome.name)
-        if cell in cells and not waiting.intersection(cells[cell]):
+        if cell in cells and not unfinished.intersection(cells[cell]):
             more = longer(cell)
-            waiting.update(job.name for job in more)
+            unfinished.update(job.name for job in more)
             queue[:0] = pack_jobs(more, slots, seeds_per_process)  # the runner takes them next
-    for name in (name for name in current if name in waiting):  # in the grid's order
+    for name in (name for name in current if name in unfinished):  # in the grid's order
         outcomes[name] = Outcome(name, "deferred")
         report(outcomes[name])
     return [outcomes[job.name] for job in jobs]
