@@ -10,7 +10,7 @@ from pmdc.cli import main
 from pmdc.experiments.costs import MeasuredCosts
 from pmdc.experiments.deadline import Deadline, parse_until
 from pmdc.experiments.grids import Job, load_grid
-from pmdc.experiments.rundir import CHECKPOINT
+from pmdc.experiments.rundir import CHECKPOINT, cpu_model
 from pmdc.experiments.sweep import prepare, run_sweep
 
 from .sweeps import tiny
@@ -106,6 +106,22 @@ def test_a_row_not_measured_yet_is_charged_the_costliest_of_its_kind(sweep: Path
     assert deadline.seconds(pmdc[:1], costs) == pytest.approx(1_100 * 0.02)  # SAC's
     (sweep / f"sac/{CELL}/seed-0/summary.json").unlink()
     assert deadline.seconds(pmdc, MeasuredCosts.of(sweep, deadline.runs)) is None
+
+
+def test_a_row_measured_on_this_machines_cpu_is_costed_by_those_runs(sweep: Path) -> None:
+    faster = {"steps": 1_100, "wall_time": 22.0, "cpu": "another CPU"}
+    write_run(sweep / f"sac/{CELL}/seed-0", summary=faster)
+    write_run(sweep / f"sac/{CELL}/seed-1", summary={**faster, "wall_time": 88.0, "cpu": "ours"})
+    runs = deadline_in(3600, sweep).runs
+    assert MeasuredCosts.of(sweep, runs, "ours").median("sac") == pytest.approx(0.08)
+    assert MeasuredCosts.of(sweep, runs, "a third").median("sac") == pytest.approx(0.05)
+    assert MeasuredCosts.of(sweep, runs).median("sac") == pytest.approx(0.05)
+    write_run(
+        sweep / f"sac/{CELL}/seed-1", summary={**faster, "wall_time": 88.0, "cpu": cpu_model()}
+    )
+    sac = jobs_of(("sac",))[2:]
+    deadline = deadline_in(3600, sweep)
+    assert deadline.seconds(sac, MeasuredCosts.of(sweep, runs, deadline.cpu)) == pytest.approx(88.0)
 
 
 def names(pack: list[Job] | None) -> list[str] | None:

@@ -8,6 +8,8 @@ given it more since. Where a row has finished runs trained with other seeds (``s
 runs trained one per process overstate; the others give the cost of a seed alone. An
 unfinished learned run has the steps of its last finished episode (``metrics.csv``); it resumes
 from its last checkpoint (:func:`resume_point`), up to ``checkpoint_every`` steps before.
+Runs are measured on whatever machines trained them; given a CPU (``summary.json``'s ``cpu``), a
+row that has runs measured on it counts those alone.
 
 Read by :mod:`pmdc.experiments.progress` (the compute a sweep has left) and
 :mod:`pmdc.experiments.deadline` (which packs fit before a time).
@@ -20,6 +22,7 @@ from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,20 +49,28 @@ class MeasuredCosts:
     alone: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
 
     @classmethod
-    def of(cls, root: Path, runs: Iterable[tuple[str, int | None]]) -> MeasuredCosts:
+    def of(
+        cls, root: Path, runs: Iterable[tuple[str, int | None]], cpu: str | None = None
+    ) -> MeasuredCosts:
         """The costs of the finished ones of ``runs``.
 
         Args:
             root: the sweep directory.
             runs: each ``(name, steps)``: the run ``<row>/<delay>/seed-<s>`` under ``root`` and
                 the steps it is to have (``None`` for a reference row).
+            cpu: a CPU as runs record it (:func:`~pmdc.experiments.rundir.cpu_model`): a row
+                with finished runs measured on it counts only those.
         """
-        costs = cls()
+        by_row: dict[str, list[RunCost]] = defaultdict(list)
         for name, steps in runs:
             measured = run_cost(root / name, learned=steps is not None)
             if measured is not None:
-                cost, with_others = measured
-                (costs.together if with_others else costs.alone)[row_of(name)].append(cost)
+                by_row[row_of(name)].append(measured)
+        costs = cls()
+        for row, finished in by_row.items():
+            here = [run for run in finished if cpu is not None and run.cpu == cpu]
+            for run in here or finished:
+                (costs.together if run.with_others else costs.alone)[row].append(run.cost)
         return costs
 
     def median(self, row: str, *, together: bool = True) -> float | None:
@@ -78,11 +89,19 @@ def row_of(name: str) -> str:
     return name.split("/")[0]
 
 
-def run_cost(run: Path, *, learned: bool) -> tuple[float, bool] | None:
-    """A finished run's cost and whether it trained with other seeds.
+class RunCost(NamedTuple):
+    """A finished run's cost: core-seconds per seed-step (learned) or in all (reference row)."""
 
-    The cost is core-seconds per seed-step (learned) or in all (reference row); ``None`` for a
-    run that has not finished (any steps) or whose summary lacks what the cost needs.
+    cost: float
+    with_others: bool  # trained with other seeds in its process
+    cpu: str | None  # the CPU it ran on, as its summary records it
+
+
+def run_cost(run: Path, *, learned: bool) -> RunCost | None:
+    """A finished run's cost.
+
+    ``None`` for a run that has not finished (any steps) or whose summary lacks what the cost
+    needs.
     """
     if not is_finished(run, 1 if learned else None):
         return None
@@ -93,12 +112,13 @@ def run_cost(run: Path, *, learned: bool) -> tuple[float, bool] | None:
     wall_time = summary.get("wall_time") if isinstance(summary, dict) else None
     if not isinstance(wall_time, int | float) or wall_time < 0:
         return None
+    cpu = summary.get("cpu") if isinstance(summary.get("cpu"), str) else None
     if not learned:
-        return float(wall_time), False
+        return RunCost(float(wall_time), False, cpu)
     together = summary.get("seeds_together", 1)  # older runs trained alone
     if not (isinstance(together, int) and together >= 1):
         return None
-    return core_seconds(summary) / summary["steps"], together > 1  # is_finished: steps >= 1
+    return RunCost(core_seconds(summary) / summary["steps"], together > 1, cpu)  # steps >= 1
 
 
 def steps_so_far(run: Path) -> int:

@@ -12,7 +12,8 @@ measured costs (:mod:`pmdc.experiments.costs`) say will end before it, in the gr
   a later column's classical rows, say, may fit where it does not.
 
 A pack's time is its runs' steps left (from the checkpoints they resume from) at its method's
-median cost per seed-step, that of seeds trained together for a pack of two or more (where the
+median cost per seed-step (of its runs measured on this machine's kind of CPU, where it has
+any), that of seeds trained together for a pack of two or more (where the
 row has none, of a seed alone), of a seed alone for one (where it has none, of seeds together);
 or its reference row's median wall time. A split pack keeps the seeds with the fewest steps
 left. A row with no finished run yet is charged the costliest measured row of its kind (learned
@@ -38,7 +39,7 @@ from pathlib import Path
 
 from pmdc.experiments.costs import MeasuredCosts, resume_point, row_of, steps_so_far
 from pmdc.experiments.grids import Job
-from pmdc.experiments.rundir import CHECKPOINT, is_finished
+from pmdc.experiments.rundir import CHECKPOINT, cpu_model, is_finished
 from pmdc.experiments.train import RunConfig
 
 TIME_FORMS = "HH:MM (the next such time) or an ISO date and time such as 2026-12-23T20:40"
@@ -101,6 +102,7 @@ class Deadline:
         self.runs = [(job.name, job.steps) for job in jobs]
         self.on_hold = on_hold or (lambda job, needs, left: None)
         self.held: set[str] = set()
+        self.cpu = cpu_model()  # the costs measured on this machine's kind of CPU, where any
 
     def take(self, queue: list[list[Job]]) -> list[Job] | None:
         """Remove from ``queue`` and return the first pack that fits, or ``None``.
@@ -110,7 +112,7 @@ class Deadline:
         left = self.at - time.time()
         if left <= 0:
             return None
-        costs = MeasuredCosts.of(self.root, self.runs)
+        costs = MeasuredCosts.of(self.root, self.runs, self.cpu)
         for index, pack in enumerate(queue):
             if len(pack) > 1:  # the seeds furthest on first, should it be split
                 pack = sorted(pack, key=self._steps_done, reverse=True)
