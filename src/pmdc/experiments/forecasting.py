@@ -26,7 +26,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
@@ -48,6 +48,9 @@ from pmdc.experiments.rundir import SUMMARY, is_finished, read_json
 from pmdc.experiments.settings import SystemConfig
 from pmdc.learning.nets import fast_cpu_settings
 from pmdc.validation import check_integer
+
+if TYPE_CHECKING:  # the grids import this module's row configurations
+    from pmdc.experiments.grids import Grid
 
 #: The buffered row's name in a sweep and its ``config.json``'s method.
 ROW = "pd-forecast"
@@ -183,7 +186,7 @@ def replay(
 
 
 def finished_rows(
-    grid: Any, seeds: int, sweep: str | os.PathLike[str], row: str, delays: Sequence[str]
+    grid: Grid, seeds: int, sweep: str | os.PathLike[str], row: str, delays: Sequence[str]
 ) -> list[tuple[str, ForecastPDRunConfig, Path]]:
     """A sweep's finished runs of the forecast PD's ``row`` at ``delays``, in the grid's order.
 
