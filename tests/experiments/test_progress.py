@@ -89,6 +89,21 @@ def test_the_compute_left_is_at_the_sweeps_measured_costs(sweep: Path) -> None:
     assert seconds == pytest.approx(30.0 + (1_100 - 220) * 66.0 / 1_100)
 
 
+def test_the_compute_left_is_at_one_cpus_costs_where_measured_on_it(tmp_path: Path) -> None:
+    grid = tiny(methods=("pmdc",), delays=(CELL,), delay_free_reference=False, seeds=3)
+    prepare(grid, tmp_path)
+    for seed, (wall_time, cpu) in enumerate(((22.0, "faster"), (66.0, "ours"))):
+        summary = {"steps": 1_100, "wall_time": wall_time, "cpu": cpu}  # 20 and 60 ms a step
+        write_run(tmp_path / f"pmdc/{CELL}/seed-{seed}", summary=summary)
+    write_run(tmp_path / f"pmdc/{CELL}/seed-2", metrics_csv=metrics(100, 220))
+    for seed in range(3):
+        write_run(tmp_path / f"pd/{CELL}/seed-{seed}", summary={"steps": 0, "wall_time": 30.0})
+    cells, left = sweep_progress(tmp_path), 1_100 - 220
+    assert core_seconds_left(tmp_path, cells, "ours")[0] == pytest.approx(left * 0.06)
+    assert core_seconds_left(tmp_path, cells, "a third")[0] == pytest.approx(left * 0.04)
+    assert core_seconds_left(tmp_path, cells)[0] == pytest.approx(left * 0.04)
+
+
 def test_a_runs_recorded_share_of_its_processes_is_its_cost(sweep: Path) -> None:
     # Part of it alone, part with another seed: its core_time, not wall_time / seeds_together.
     finished = {"steps": 1_100, "wall_time": 66.0, "seeds_together": 2, "core_time": 55.0}

@@ -24,7 +24,7 @@ from pathlib import Path
 from pmdc.experiments.costs import MeasuredCosts, steps_so_far
 from pmdc.experiments.extension import extended
 from pmdc.experiments.grids import Job
-from pmdc.experiments.rundir import checked_directory, is_finished
+from pmdc.experiments.rundir import checked_directory, cpu_model, is_finished
 from pmdc.experiments.sweep import load_sweep
 from pmdc.validation import check_integer
 
@@ -91,16 +91,19 @@ def sweep_progress(out: str | os.PathLike[str]) -> list[CellProgress]:
 
 
 def core_seconds_left(
-    out: str | os.PathLike[str], cells: list[CellProgress]
+    out: str | os.PathLike[str], cells: list[CellProgress], cpu: str | None = None
 ) -> tuple[float, list[str]]:
     """Core-seconds the unfinished runs need, at the sweep's measured costs.
+
+    With ``cpu``, a row with finished runs on that CPU is costed by those alone
+    (:meth:`~pmdc.experiments.costs.MeasuredCosts.of`).
 
     Returns:
         The estimate, and the rows (methods or reference rows) with unfinished runs but no
         finished run to measure, which it leaves out.
     """
     costs = MeasuredCosts.of(
-        Path(out), ((run, cell.steps_per_run) for cell in cells for run in cell.runs)
+        Path(out), ((run, cell.steps_per_run) for cell in cells for run in cell.runs), cpu
     )
     seconds, unmeasured = 0.0, []
     for cell in (cell for cell in cells if cell.left > 0):
@@ -116,7 +119,8 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
     """The progress of the sweep in ``out`` in words.
 
     A line per learned cell and per reference row (its delays together), then what is left:
-    core-hours, and hours on ``workers`` parallel runs (default: one per CPU this process may
+    core-hours (at the costs measured on this machine's kind of CPU, where a row has them), and
+    hours on ``workers`` parallel runs (default: one per CPU this process may
     use, as ``pmdc reproduce`` has), a lower bound since the last runs leave workers idle.
 
     Raises:
@@ -142,7 +146,7 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
     lines = [f"{name:<{width}}  {count:>13}  {steps}".rstrip() for name, count, steps in table]
     runs = sum(len(cell.runs) for cell in cells)
     finished = sum(cell.finished for cell in cells)
-    seconds, unmeasured = core_seconds_left(out, cells)
+    seconds, unmeasured = core_seconds_left(out, cells, cpu_model())
     if finished == runs:
         left = "nothing left"
     elif unmeasured and not seconds:
@@ -151,7 +155,7 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
         hours = seconds / 3600
         left = (
             f"at least {hours:.1f} core-hours left ({hours / workers:.1f} h on {workers} "
-            "workers) at the finished runs' costs"
+            "workers) at the finished runs' costs, this machine's CPU's where measured"
         )
         if unmeasured:
             left += f", not counting {', '.join(unmeasured)} (no finished run yet)"
