@@ -24,8 +24,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from pmdc.experiments import forecasting
 from pmdc.experiments.forecasting import ForecastPDRunConfig, run_forecast_pd
 from pmdc.experiments.report import collect
@@ -87,12 +85,8 @@ def main() -> None:
         print(json.dumps(row), flush=True)
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
-    for delay, change in changes.items():
-        if change:
-            print(
-                f"{delay}: {len(change)} seeds, {args.row} on {args.episodes} recorded episodes "
-                f"against its row's: median change {100 * float(np.median(change)):+.1f}%"
-            )
+    what = f"{args.row} on {args.episodes} recorded episodes against its row's"
+    print("\n".join(forecasting.median_changes(changes, what)))
 
 
 if __name__ == "__main__":

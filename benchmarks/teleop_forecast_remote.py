@@ -22,8 +22,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from pmdc.correction.forecast import ForecastPD
 from pmdc.experiments import forecasting
 from pmdc.experiments.evaluation import evaluate
@@ -90,12 +88,8 @@ def main() -> None:
         print(json.dumps(row), flush=True)
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
-    for delay, change in changes.items():
-        if change:
-            print(
-                f"{delay}: {len(change)} seeds, hold against the buffer, same forecaster: "
-                f"median change {100 * float(np.median(change)):+.1f}%"
-            )
+    what = "hold against the buffer, same forecaster"
+    print("\n".join(forecasting.median_changes(changes, what)))
 
 
 if __name__ == "__main__":

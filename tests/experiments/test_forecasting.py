@@ -12,6 +12,7 @@ from pmdc.experiments.forecasting import (
     ForecastPDRunConfig,
     UnbufferedForecastPDRunConfig,
     finished_rows,
+    median_changes,
     replay,
     run_forecast_pd,
 )
@@ -166,3 +167,10 @@ def test_a_sweeps_finished_rows_are_found_by_row_and_delay(
         ValueError, match="row must be 'pd-forecast' or 'pd-forecast-hold', got 'pd'"
     ):
         finished_rows(grid, 2, tmp_path, "pd", ["teleop-90-130"])
+
+
+def test_the_median_change_is_said_per_delay_with_seeds() -> None:
+    changes = {"teleop-90-130": [-0.2, -0.1, 0.05], "teleop-wifi": []}
+    assert median_changes(changes, "hold against the buffer") == [
+        "teleop-90-130: 3 seeds, hold against the buffer: median change -10.0%"
+    ]

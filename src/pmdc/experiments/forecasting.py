@@ -211,6 +211,19 @@ def finished_rows(
     return found
 
 
+def median_changes(changes: dict[str, list[float]], what: str) -> list[str]:
+    """A line per delay of ``changes`` with any: its seeds' median relative change, in words.
+
+    ``changes`` maps a delay to each seed's change (``-0.1``: 10% lower); ``what`` says what
+    was set against what. What the forecast benchmarks print last.
+    """
+    return [
+        f"{delay}: {len(change)} seeds, {what}: median change {100 * np.median(change):+.1f}%"
+        for delay, change in changes.items()
+        if change
+    ]
+
+
 def fit_and_tune(config: ForecastPDRunConfig) -> tuple[OperatorForecaster, dict[str, Any]]:
     """The row's forecaster fitted and its gains and horizon tuned, writing nothing.
 
