@@ -86,7 +86,8 @@ def main() -> None:
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
     what = f"{args.row} on {args.episodes} recorded episodes against its row's"
-    print("\n".join(forecasting.median_changes(changes, what)))
+    for line in forecasting.median_changes(changes, what):
+        print(line)
 
 
 if __name__ == "__main__":

@@ -89,7 +89,8 @@ def main() -> None:
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
     what = "hold against the buffer, same forecaster"
-    print("\n".join(forecasting.median_changes(changes, what)))
+    for line in forecasting.median_changes(changes, what):
+        print(line)
 
 
 if __name__ == "__main__":

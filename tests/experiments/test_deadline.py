@@ -119,9 +119,9 @@ def test_a_row_measured_on_this_machines_cpu_is_costed_by_those_runs(sweep: Path
     write_run(
         sweep / f"sac/{CELL}/seed-1", summary={**faster, "wall_time": 88.0, "cpu": cpu_model()}
     )
-    sac = jobs_of(("sac",))[2:]
-    deadline = deadline_in(3600, sweep)
-    assert deadline.seconds(sac, MeasuredCosts.of(sweep, runs, deadline.cpu)) == pytest.approx(88.0)
+    queue = [jobs_of(("sac",))[2:]]
+    assert deadline_in(60, sweep).take(queue) is None  # 88 s here; 55 s the median of both
+    assert names(deadline_in(100, sweep).take(queue)) == [f"sac/{CELL}/seed-2"]
 
 
 def names(pack: list[Job] | None) -> list[str] | None:
@@ -215,7 +215,9 @@ def test_reproduce_says_what_it_left_and_refuses_a_bad_deadline_first(
     write_run(out / f"sac/{CELL}/seed-0", summary={"steps": 1_100, "wall_time": 1e6})
     assert main([*command, "--until", "23:59"]) == 0
     printed = capsys.readouterr().out
-    assert re.search(rf"waiting sac/{CELL}/seed-1: needs about 1000000 s, \d+ s left", printed)
+    assert re.search(
+        rf"waiting sac/{CELL}/seed-1: its pack needs about 1000000 s, \d+ s left", printed
+    )
     assert f"deferred sac/{CELL}/seed-1" in printed
     assert "3 of 4 runs finished" in printed
     assert "1 runs not begun: they would not end before 23:59" in printed

@@ -112,13 +112,15 @@ def run_cost(run: Path, *, learned: bool) -> RunCost | None:
     wall_time = summary.get("wall_time") if isinstance(summary, dict) else None
     if not isinstance(wall_time, int | float) or wall_time < 0:
         return None
-    cpu = summary.get("cpu") if isinstance(summary.get("cpu"), str) else None
+    cpu = summary.get("cpu")
+    cpu = cpu if isinstance(cpu, str) else None
     if not learned:
         return RunCost(float(wall_time), False, cpu)
     together = summary.get("seeds_together", 1)  # older runs trained alone
     if not (isinstance(together, int) and together >= 1):
         return None
-    return RunCost(core_seconds(summary) / summary["steps"], together > 1, cpu)  # steps >= 1
+    steps = summary["steps"]  # at least 1: is_finished
+    return RunCost(core_seconds(summary) / steps, together > 1, cpu)
 
 
 def steps_so_far(run: Path) -> int:

@@ -120,8 +120,8 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
 
     A line per learned cell and per reference row (its delays together), then what is left:
     core-hours (at the costs measured on this machine's kind of CPU, where a row has them), and
-    hours on ``workers`` parallel runs (default: one per CPU this process may
-    use, as ``pmdc reproduce`` has), a lower bound since the last runs leave workers idle.
+    hours on ``workers`` parallel runs (default: one per CPU this process may use, as ``pmdc
+    reproduce`` has), a lower bound since the last runs leave workers idle.
 
     Raises:
         ValueError: if ``out`` is not a sweep directory, or for a bad ``workers``.

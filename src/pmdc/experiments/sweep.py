@@ -346,7 +346,8 @@ def run_sweep(
         address: the Ray cluster to join (``ray`` only; default: start a local one).
         seeds_per_process: the most seeds of a cell trained together (:func:`pack_jobs`;
             default: a cell's seeds, split while there are fewer processes than workers).
-        on_outcome: called as each job ends.
+        on_outcome: called as each job ends; also, not finally, with a ``waiting`` outcome
+            when ``until`` first holds a job back.
         on_extend: called with a cell's name (``<method>/<delay>``) when the extension rule
             gives it the grid's ``extend_steps`` (:mod:`pmdc.experiments.extension`).
         until: start only the packs that the sweep's measured costs say will end before this
@@ -474,7 +475,7 @@ def _run_jobs(
     unfinished = {job.name for job in pending}
 
     def hold(job: Job, needs: float, left: float) -> None:
-        why = f"needs about {needs:.0f} s, {left:.0f} s left before the deadline"
+        why = f"its pack needs about {needs:.0f} s, {left:.0f} s left before the deadline"
         report(Outcome(job.name, "waiting", needs, why))
 
     take = _first if until is None else Deadline(until, root, list(current.values()), hold).take
