@@ -501,6 +501,11 @@ def _reproduce(args: argparse.Namespace) -> int:
                 flush=True,
             ),
             until=until,
+            on_hold=lambda name, needs, left: print(
+                f" waiting {name}: its pack needs about {needs:.0f} s, {left:.0f} s left before "
+                "the deadline",
+                flush=True,
+            ),
         )
     except KeyboardInterrupt as stop:
         print("pmdc reproduce: interrupted; rerun the same command to continue", file=sys.stderr)

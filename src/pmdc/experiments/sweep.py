@@ -67,9 +67,7 @@ class Outcome:
     """What became of a job.
 
     ``done`` (run now), ``skipped`` (finished before), ``failed``, or ``deferred`` (not begun:
-    it would not have ended before the sweep's deadline). While a sweep runs, a run the deadline
-    holds back is also reported ``waiting``, with the ``seconds`` its part of the pack needs
-    (``error`` says it, and the time left); its outcome at the end is one of the others.
+    it would not have ended before the sweep's deadline).
     """
 
     name: str
@@ -331,6 +329,7 @@ def run_sweep(
     seeds_per_process: int | None = None,
     on_outcome: Callable[[Outcome], None] | None = None,
     on_extend: Callable[[str], None] | None = None,
+    on_hold: Callable[[str, float, float], None] | None = None,
     until: datetime | None = None,
 ) -> list[Outcome]:
     """Run every unfinished job of ``grid`` into the sweep directory ``out``.
@@ -346,10 +345,11 @@ def run_sweep(
         address: the Ray cluster to join (``ray`` only; default: start a local one).
         seeds_per_process: the most seeds of a cell trained together (:func:`pack_jobs`;
             default: a cell's seeds, split while there are fewer processes than workers).
-        on_outcome: called as each job ends; also, not finally, with a ``waiting`` outcome
-            when ``until`` first holds a job back.
+        on_outcome: called as each job ends.
         on_extend: called with a cell's name (``<method>/<delay>``) when the extension rule
             gives it the grid's ``extend_steps`` (:mod:`pmdc.experiments.extension`).
+        on_hold: called with a job's name, the seconds its pack needs and those left, the
+            first time ``until`` holds it back (it may start later, or end ``deferred``).
         until: start only the packs that the sweep's measured costs say will end before this
             time (:mod:`pmdc.experiments.deadline`; ``local`` only); the others are
             ``deferred``, for the next run of the sweep.
@@ -407,6 +407,7 @@ def run_sweep(
             on_outcome,
             extend,
             until,
+            on_hold,
         )
 
 
@@ -435,6 +436,7 @@ def _run_jobs(
     on_outcome: Callable[[Outcome], None] | None,
     extend: Callable[[list[Job]], list[Job]] = lambda cell: [],
     until: datetime | None = None,
+    on_hold: Callable[[str, float, float], None] | None = None,
 ) -> list[Outcome]:
     """Run the unfinished ``jobs`` on ``backend``, in packs; every job's outcome, in order.
 
@@ -475,8 +477,8 @@ def _run_jobs(
     unfinished = {job.name for job in pending}
 
     def hold(job: Job, needs: float, left: float) -> None:
-        why = f"its pack needs about {needs:.0f} s, {left:.0f} s left before the deadline"
-        report(Outcome(job.name, "waiting", needs, why))
+        if on_hold is not None:
+            on_hold(job.name, needs, left)
 
     take = _first if until is None else Deadline(until, root, list(current.values()), hold).take
     for outcome in runner(queue, root, workers, address, take):
