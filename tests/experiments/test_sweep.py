@@ -218,8 +218,9 @@ def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -
     (partial / "asac/paper-90-130/seed-0/config.json").write_text("{}")
     report = write_report(partial).read_text()
     assert "**2 of 38 runs finished** (no seed complete)" in report
-    assert "- `asac/paper-90-130/seed-0`: unfinished (0 steps so far)" in report
-    assert "- `pmdc-absp/paper-250-290/seed-1`: missing" in report
+    assert "- `asac/paper-90-130`: seed 0 unfinished (0 of 1100 steps); seed 1 missing" in report
+    assert "- `pmdc-absp/paper-250-290`: seeds 0, 1 missing" in report
+    assert "- `pd/paper-90-130`: seeds 0, 1 missing" in report
     assert "(1/2 seeds)" in report and "no run finished" in report
 
 

@@ -6,6 +6,7 @@ import os
 import platform
 from collections import Counter
 from collections.abc import Sequence
+from operator import attrgetter
 from pathlib import Path
 
 from pmdc.experiments import extension
@@ -201,39 +202,68 @@ def _cost_against_paper(grid: Grid, cells: Cells) -> str:
 
 
 def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:
-    """One line per run not finished; a seed with no run begun at all is one line."""
-    lines = []
-    for seed in sorted({run.seed for run in runs}):
-        of_seed = [run for run in runs if run.seed == seed]
-        if all(run.status == "missing" for run in of_seed):
-            lines.append(f"- seed {seed}: none of its {len(of_seed)} runs has started")
-            continue
-        lines += [
-            f"- `{run.directory.relative_to(directory)}`: {run.status}"
-            + (f" ({run.steps_done} steps so far)" if run.status == "unfinished" else "")
-            + (
-                f": {run.problem}; delete the run's directory and rerun `pmdc reproduce` to "
-                "train it again"
-                if run.status == "damaged"
-                else ""
+    """What is not finished, one line per cell; a seed with no run begun at all is one line.
+
+    A cell's line names its seeds by status: ``seeds 0, 3 unfinished (80020, 80074 of 160000
+    steps); seeds 1–4 missing``. A damaged run has a line of its own, with what to do.
+    """
+    idle = {
+        seed
+        for seed in {run.seed for run in runs}
+        if all(run.status == "missing" for run in runs if run.seed == seed)
+    }
+    lines = [
+        f"- seed {seed}: none of its {sum(run.seed == seed for run in runs)} runs has started"
+        for seed in sorted(idle)
+    ]
+    by_cell: dict[str, list[Run]] = {}
+    for run in runs:
+        if run.status != "finished" and run.seed not in idle:
+            by_cell.setdefault(f"{run.method}/{run.delay}", []).append(run)
+    for cell, of_cell in by_cell.items():
+        parts = []
+        for status in ("unfinished", "failed", "missing"):
+            of_status = sorted(
+                (run for run in of_cell if run.status == status), key=attrgetter("seed")
             )
-            for run in of_seed
-            if run.status != "finished"
+            if of_status:
+                parts.append(f"{_seeds([run.seed for run in of_status])} {status}")
+                if status == "unfinished":
+                    parts[-1] += _steps_so_far(of_status)
+        if parts:
+            lines.append(f"- `{cell}`: {'; '.join(parts)}")
+        lines += [
+            f"- `{run.directory.relative_to(directory)}`: damaged: {run.problem}; delete the "
+            "run's directory and rerun `pmdc reproduce` to train it again"
+            for run in of_cell
+            if run.status == "damaged"
         ]
     return lines
+
+
+def _steps_so_far(runs: Sequence[Run]) -> str:
+    """`` (80020, 80074 of 160000 steps)``: the learned runs' steps so far, of those asked."""
+    if any(run.steps is None for run in runs):
+        return ""
+    asked = {run.steps for run in runs}
+    done = ", ".join(str(run.steps_done) for run in runs)
+    return f" ({done} of {asked.pop()} steps)" if len(asked) == 1 else f" ({done} steps)"
+
+
+def _seeds(seeds: Sequence[int]) -> str:
+    """``seed 3``, ``seeds 0, 3, 4`` or, for more than two in a row, ``seeds 0–4``."""
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
+    if len(seeds) > 2 and list(seeds) == list(range(seeds[0], seeds[-1] + 1)):
+        return f"seeds {seeds[0]}–{seeds[-1]}"
+    return f"seeds {', '.join(map(str, seeds))}"
 
 
 def _complete_seeds(runs: Sequence[Run]) -> str:
     """Which seeds have every run finished: "seeds 0–2 complete"."""
     seeds = sorted({run.seed for run in runs})
     complete = [s for s in seeds if all(r.status == "finished" for r in runs if r.seed == s)]
-    if not complete:
-        return "no seed complete"
-    if len(complete) > 2 and complete == list(range(complete[0], complete[-1] + 1)):
-        named = f"{complete[0]}–{complete[-1]}"
-    else:
-        named = ", ".join(map(str, complete))
-    return f"seed{'s' if len(complete) > 1 else ''} {named} complete"
+    return f"{_seeds(complete)} complete" if complete else "no seed complete"
 
 
 def _steps_per_run(grid: Grid, directory: str | os.PathLike[str], seeds: int) -> str:
