@@ -50,6 +50,30 @@ def test_recording_gives_the_local_sites_view_of_every_time(recorded):
     np.testing.assert_array_equal(training[0, 0], observation[6:])
 
 
+def test_extra_inputs_pass_through_as_they_are():
+    local = np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3, 4.0, 4.0, 4.0, 7.0, 8.0])
+    np.testing.assert_allclose(
+        forecast_inputs(local, extra=2), [1, 2, 3, 0.1, 0.2, 0.3, 3, 2, 1, 7, 8], atol=1e-12
+    )
+    model = OperatorForecaster(11, 4, hidden=(8,), extra_inputs=2)
+    assert model.predict(local).shape == (4, 3)
+    with pytest.raises(ValueError, match=r"plus extra_inputs \(1\), got 11"):
+        OperatorForecaster(11, 4, extra_inputs=1)
+    with pytest.raises(ValueError, match="extra_inputs must be an integer >= 0, got -1"):
+        OperatorForecaster(11, 4, extra_inputs=-1)
+
+
+def test_recording_can_add_the_human_like_operators_hidden_state():
+    system = point_mass_system(operator="human")
+    plain = record_operator(system, [3])
+    with_state = record_operator(system, [3], hidden_state=True)
+    np.testing.assert_array_equal(with_state[..., :-4], plain)
+    speed = with_state[0, :, -4]
+    assert np.all(speed == speed[1]) and 0.6 <= speed[1] <= 1.0  # one speed an episode
+    with pytest.raises(ValueError, match="hidden_state needs the human-like operator"):
+        record_operator(point_mass_system(), [0], hidden_state=True)
+
+
 def test_recording_needs_the_scene():
     with pytest.raises(ValueError, match="observation='scene'"):
         record_operator(gym.make(POINT_MASS, layout="teleop").unwrapped, [0])

@@ -154,6 +154,27 @@ def test_the_human_like_operator_pauses_and_hesitates() -> None:
     assert np.all(speeds <= 1.0) and np.all(commands[:, 3] == 0.7)  # the gripper passes through
 
 
+def test_the_hidden_state_is_the_speed_the_pause_and_hesitation_left_and_the_phase() -> None:
+    def steady(observation: dict) -> np.ndarray:
+        return np.array([0.5, 0.0, 0.0, 0.0])
+
+    operator = HumanLikeOperator(
+        steady, action_size=4, pause_chance=0.2, hesitation_chance=0.2, noise=0.0
+    )
+    operator.reset({}, np.random.default_rng(0))
+    for _ in range(100):
+        command = operator({})[0]
+        speed, paused, hesitating, pushing = operator.hidden_state()
+        assert 0.6 <= speed <= 1.0 and pushing == 0.0  # it varies no push expert
+        if paused:  # a pause this step or more steps of it to come: the hand rests
+            assert command == 0.0 and paused <= operator.pause_steps[1] - 1
+        elif hesitating:
+            assert np.isclose(command, 0.5 * speed * 0.3) or command == 0.0
+    pusher = HumanLikeOperator(ScriptedPushOperator(), action_size=4)
+    pusher.operator._pushing = True
+    assert pusher.hidden_state()[3] == 1.0
+
+
 def test_minimum_jerk_starts_and_ends_at_rest() -> None:
     path = minimum_jerk(np.zeros(3), np.ones(3), 20)
     assert np.array_equal(path[0], np.zeros(3)) and np.allclose(path[-1], np.ones(3))

@@ -25,6 +25,7 @@ import torch
 from torch import nn
 
 from pmdc.envs.base import LocalRemoteEnv
+from pmdc.envs.operators import HumanLikeOperator
 from pmdc.envs.teleop import LocalSite, local_site_of
 from pmdc.validation import check_integer
 
@@ -32,37 +33,62 @@ from pmdc.validation import check_integer
 LOCAL_START = 6
 
 
-def forecast_inputs(local: np.ndarray) -> np.ndarray:
-    """The forecaster's inputs from local parts ``(..., 6 + 3k)``: hand, velocity, scene - hand."""
+def forecast_inputs(local: np.ndarray, extra: int = 0) -> np.ndarray:
+    """The forecaster's inputs from local parts ``(..., 6 + 3k + extra)``.
+
+    The hand, its velocity and each scene position less the hand's; the last ``extra`` columns
+    (a feature the caller adds: the hand's past, say) pass through as they are.
+    """
     local = np.asarray(local, dtype=np.float64)
-    position, velocity, scene = local[..., :3], local[..., 3:6], local[..., 6:]
+    end = local.shape[-1] - extra
+    position, velocity, scene = local[..., :3], local[..., 3:6], local[..., 6:end]
     relative = scene.reshape(*scene.shape[:-1], -1, 3) - position[..., None, :]
-    return np.concatenate([position, velocity, relative.reshape(scene.shape)], axis=-1)
+    return np.concatenate(
+        [position, velocity, relative.reshape(scene.shape), local[..., end:]], axis=-1
+    )
 
 
-def record_operator(system: LocalRemoteEnv, seeds: Sequence[int]) -> np.ndarray:
+def record_operator(
+    system: LocalRemoteEnv, seeds: Sequence[int], *, hidden_state: bool = False
+) -> np.ndarray:
     """The local site's view of one operator episode per reset seed, the remote left at rest.
 
     The system must be built with ``layout="teleop"`` and ``observation="scene"``. The local
     site does not depend on the remote, so these are the episodes any controller would see.
+    With ``hidden_state`` each time also holds what the operator (a
+    :class:`~pmdc.envs.operators.HumanLikeOperator`) holds then and the local site does not
+    see, :meth:`~pmdc.envs.operators.HumanLikeOperator.hidden_state`'s 4 floats, last.
 
     Returns:
-        The local part of the observation at every time, ``(episodes, steps + 1, 6 + scene)``,
-        the settling steps included.
+        The local part of the observation at every time, ``(episodes, steps + 1, 6 + scene)``
+        (``+ 4`` with ``hidden_state``), the settling steps included.
     """
     if system.layout != "teleop" or not system.scene:
         raise ValueError(
             "record_operator needs a system built with layout='teleop' and observation='scene'"
         )
+    operator = system.operator
+    if hidden_state and not isinstance(operator, HumanLikeOperator):
+        raise ValueError(
+            "hidden_state needs the human-like operator (operator='human'), got "
+            f"{type(operator).__name__}"
+        )
+
+    def now() -> np.ndarray:
+        local = system.latest_observation[LOCAL_START:]
+        if isinstance(operator, HumanLikeOperator) and hidden_state:
+            return np.concatenate([local, operator.hidden_state()])
+        return local.copy()
+
     episodes = []
     for seed in seeds:
         system.reset(seed=int(seed))
-        local = [system.latest_observation[LOCAL_START:].copy()]
+        times = [now()]
         truncated = False
         while not truncated:
             _, _, _, truncated, _ = system.step(system.initial_command)
-            local.append(system.latest_observation[LOCAL_START:].copy())
-        episodes.append(local)
+            times.append(now())
+        episodes.append(times)
     return np.array(episodes)
 
 
@@ -82,10 +108,13 @@ class OperatorForecaster:
     """A network from the local part now to the hand's displacement at each horizon.
 
     Args:
-        input_size: length of the local part (12 on FetchPush with its scene).
+        input_size: length of the local part (12 on FetchPush with its scene), plus
+            ``extra_inputs``.
         max_horizon: the furthest horizon forecast (steps); every horizon from 1 is.
         hidden: the hidden layers' widths.
         seed: seeds the weights and the minibatches.
+        extra_inputs: columns after the local part that are inputs as they are
+            (:func:`forecast_inputs`).
 
     Example:
         >>> forecaster = OperatorForecaster(9, max_horizon=4)
@@ -100,12 +129,18 @@ class OperatorForecaster:
         *,
         hidden: Sequence[int] = (256, 256),
         seed: int = 0,
+        extra_inputs: int = 0,
     ) -> None:
-        check_integer("input_size", input_size, minimum=6)
+        check_integer("extra_inputs", extra_inputs, minimum=0)
+        check_integer("input_size", input_size, minimum=6 + extra_inputs)
         check_integer("max_horizon", max_horizon, minimum=1)
-        if (input_size - 6) % 3:
-            raise ValueError(f"input_size must be 6 plus 3 per scene position, got {input_size}")
+        if (input_size - extra_inputs - 6) % 3:
+            raise ValueError(
+                "input_size must be 6 plus 3 per scene position plus extra_inputs "
+                f"({extra_inputs}), got {input_size}"
+            )
         self.input_size, self.max_horizon = int(input_size), int(max_horizon)
+        self.extra_inputs = int(extra_inputs)
         self._generator = torch.Generator().manual_seed(seed)
         layers: list[nn.Module] = []
         width = input_size
@@ -168,7 +203,7 @@ class OperatorForecaster:
                 targets[:, :-ahead, ahead - 1] = positions[:, ahead:] - positions[:, :-ahead]
                 known[:, :-ahead, ahead - 1] = True
         keep = known.any(axis=-1).reshape(-1)
-        inputs = forecast_inputs(episodes).reshape(count * times, -1)[keep]
+        inputs = forecast_inputs(episodes, self.extra_inputs).reshape(count * times, -1)[keep]
         return (
             torch.as_tensor(inputs, dtype=torch.float32),
             torch.as_tensor(targets.reshape(count * times, -1)[keep], dtype=torch.float32),
@@ -189,7 +224,7 @@ class OperatorForecaster:
         """The hand's forecast positions ``(..., max_horizon, 3)`` from local parts ``(..., d)``."""
         local = np.asarray(local, dtype=np.float64)
         with torch.no_grad():
-            inputs = torch.as_tensor(forecast_inputs(local), dtype=torch.float32)
+            inputs = torch.as_tensor(forecast_inputs(local, self.extra_inputs), dtype=torch.float32)
             moved = self._forward(inputs).numpy().astype(np.float64)
         moved = moved.reshape(*local.shape[:-1], self.max_horizon, 3)
         return local[..., None, :3] + moved

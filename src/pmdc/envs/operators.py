@@ -88,6 +88,11 @@ class ScriptedPushOperator:
         """
         return cls(gain=10.0 * float(np.sqrt(min(control_period_ms, 40.0) / 40.0)))
 
+    @property
+    def pushing(self) -> bool:
+        """Whether it is in a push's phase 3 (it leaves it when the block slips off)."""
+        return self._pushing
+
     def reset(self, observation: LocalObservation, np_random: np.random.Generator) -> None:
         """Forget the previous episode's phase."""
         del observation, np_random
@@ -232,6 +237,18 @@ class HumanLikeOperator:
         self._rng = np.random.default_rng(np_random.integers(2**63))
         self._speed = float(self._rng.uniform(self.min_speed, 1.0))
         self._paused = self._hesitating = 0
+
+    def hidden_state(self) -> np.ndarray:
+        """What it holds that its hand's path shows only in part, if at all: 4 floats.
+
+        The episode's speed factor, the steps left of the pause it is in and of its hesitation
+        (0 when none), and 1 while the operator it varies is pushing (a
+        :class:`ScriptedPushOperator` in phase 3; else 0): what :func:`fork_operator`'s copies
+        know and the local site does not (``benchmarks/teleop_forecast_state.py`` measures
+        what it is worth to a forecast).
+        """
+        pushing = isinstance(self.operator, ScriptedPushOperator) and self.operator.pushing
+        return np.array([self._speed, self._paused, self._hesitating, pushing], dtype=np.float64)
 
     def __call__(self, observation: LocalObservation) -> np.ndarray:
         """The varied command for this step."""
