@@ -502,8 +502,8 @@ def _reproduce(args: argparse.Namespace) -> int:
             ),
             until=until,
             on_hold=lambda name, needs, left: print(
-                f" waiting {name}: its pack needs about {needs:.0f} s, {left:.0f} s left before "
-                "the deadline",
+                f" waiting {name}: a pack with it needs about {needs:.0f} s, {left:.0f} s left "
+                "before the deadline",
                 flush=True,
             ),
         )

@@ -151,7 +151,7 @@ def test_each_run_held_back_is_told_once_with_what_it_needs(sweep: Path) -> None
     at = datetime.now().astimezone() + timedelta(seconds=30)
     deadline = Deadline(at, sweep, jobs_of(), lambda job, *times: held.append((job.name, *times)))
     assert names(deadline.take(queue)) == [f"sac/{CELL}/seed-1"]  # 22 of its 44 s fit
-    assert [(name, needs) for name, needs, left in held] == [(f"sac/{CELL}/seed-2", 22.0)]
+    assert [(name, needs) for name, needs, left in held] == [(f"sac/{CELL}/seed-2", 44.0)]
     assert 0 < held[0][2] <= 30
     assert names(deadline.take(queue)) == [f"sac/{CELL}/seed-2"]
     assert deadline.take(queue) is None  # PMDC's 44 s do not fit: told once, however asked
@@ -216,7 +216,7 @@ def test_reproduce_says_what_it_left_and_refuses_a_bad_deadline_first(
     assert main([*command, "--until", "23:59"]) == 0
     printed = capsys.readouterr().out
     assert re.search(
-        rf"waiting sac/{CELL}/seed-1: its pack needs about 1000000 s, \d+ s left", printed
+        rf"waiting sac/{CELL}/seed-1: a pack with it needs about 1000000 s, \d+ s left", printed
     )
     assert f"deferred sac/{CELL}/seed-1" in printed
     assert "3 of 4 runs finished" in printed

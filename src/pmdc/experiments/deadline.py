@@ -88,8 +88,9 @@ class Deadline:
         at: the deadline.
         root: the sweep directory.
         jobs: every job of the sweep, finished or not: the finished ones measure the costs.
-        on_hold: called once for each run first held back, with the seconds its part of the
-            pack would take and those left before ``at``.
+        on_hold: called once for each run first held back, with the seconds the smallest
+            pack with it would take (a split pack's part that fits and this run's seed; one
+            seed of a pack that does not fit at all) and those left before ``at``.
     """
 
     def __init__(
@@ -117,20 +118,21 @@ class Deadline:
         for index, pack in enumerate(queue):
             if len(pack) > 1:  # the seeds furthest on first, should it be split
                 pack = sorted(pack, key=self._steps_done, reverse=True)
+            too_long = 0.0  # the smallest pack tried that did not fit: what holding tells
             for size in range(len(pack), 0, -1):
                 seconds = self.seconds(pack[:size], costs)
                 if seconds is None or seconds <= left:
                     if size == len(pack):
                         return queue.pop(index)
                     queue[index] = pack[size:]
-                    self._hold(pack[size:], costs, left)
+                    self._hold(pack[size:], too_long, left)
                     return pack[:size]
-            self._hold(pack, costs, left)
+                too_long = seconds
+            self._hold(pack, too_long, left)
         return None
 
-    def _hold(self, pack: Sequence[Job], costs: MeasuredCosts, left: float) -> None:
+    def _hold(self, pack: Sequence[Job], needs: float, left: float) -> None:
         """Tell ``on_hold`` of the runs of ``pack`` not held back before."""
-        needs = self.seconds(pack, costs) or 0.0  # held: so it was measured
         for job in pack:
             if job.name not in self.held:
                 self.held.add(job.name)

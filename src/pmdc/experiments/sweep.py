@@ -348,8 +348,9 @@ def run_sweep(
         on_outcome: called as each job ends.
         on_extend: called with a cell's name (``<method>/<delay>``) when the extension rule
             gives it the grid's ``extend_steps`` (:mod:`pmdc.experiments.extension`).
-        on_hold: called with a job's name, the seconds its pack needs and those left, the
-            first time ``until`` holds it back (it may start later, or end ``deferred``).
+        on_hold: called with a job's name, the seconds the smallest pack with it needs and
+            those left, the first time ``until`` holds it back (it may start later, or end
+            ``deferred``; :class:`~pmdc.experiments.deadline.Deadline`).
         until: start only the packs that the sweep's measured costs say will end before this
             time (:mod:`pmdc.experiments.deadline`; ``local`` only); the others are
             ``deferred``, for the next run of the sweep.
