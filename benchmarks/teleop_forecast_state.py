@@ -5,8 +5,10 @@ hand now, its velocity and the scene. The foresight floor's forks know more: the
 episode speed, the pause or hesitation it is in and its push's phase
 (:meth:`pmdc.envs.operators.HumanLikeOperator.hidden_state`). Nine steps ahead the forecaster
 errs by 34.5 mm where the floor is 18.9 (README, "How closely could any controller track?").
-This script fits the same forecaster (2 x 256, 6,000 gradient steps, the same recorded
-episodes, the same seed) on more inputs and measures each on held-out episodes:
+This script fits the forecast PD's forecaster (2 x 256, 6,000 gradient steps, seed 0) on more
+inputs, each on the same recorded episodes, and measures each on held-out episodes. Its
+horizons go to the largest jittered preset's landing (29 steps; the forecast PD's go 8 further,
+for Wi-Fi too, so its ``now`` is a refit of the same recipe, not the same network):
 
 * ``now``: the forecast PD's inputs;
 * ``clock``: and the episode's step, which the local site knows;
@@ -22,8 +24,9 @@ episodes; the grid's seed-0 runs are evaluated on the first 10). A forecast's er
 distance to where the hand went, over the forecasts whose target lies within the operator's
 episode (as ``teleop_forecast_pd.py`` measures it). The recorded episodes are kept in
 ``--cache``; the errors at every horizon go to ``--out``. It prints the error of each input
-set at the teleop presets' two horizons (``d_min + 1`` and ``alpha + 1``), and last the share
-of the gap between ``now`` and ``clock+state`` that ``clock+past`` closes at ``d_min + 1``.
+set at the jittered teleop presets' two horizons (``d_min + 1`` and ``alpha + 1``; Wi-Fi's
+are 2 and 4), and last the share of the gap between ``now`` and ``clock+state`` that
+``clock+past`` closes at ``d_min + 1``.
 
     python benchmarks/teleop_forecast_state.py --out results/teleop-forecast-state/state.json \\
         [--cache runs/teleop-forecast-state] [--episodes 400] [--held-out 100] [--past 16] \\
@@ -41,6 +44,7 @@ import numpy as np
 
 from pmdc.correction.forecast import OperatorForecaster, record_operator
 from pmdc.delays import PRESETS, parse_delay
+from pmdc.envs.operators import HIDDEN_STATE_SIZE
 from pmdc.experiments.evaluation import episode_seed, evaluation_seed
 from pmdc.experiments.rundir import atomic_write_json
 from pmdc.learning.nets import fast_cpu_settings
@@ -49,7 +53,6 @@ ENV = "pmdc/LocalRemotePush-v0"
 SYSTEM = {"operator": "human", "command": "gains+setpoint", "observation": "scene"}
 DELAYS = tuple(name for name in PRESETS if name.startswith("teleop-") and name != "teleop-wifi")
 EPISODE_STEPS = 50
-HIDDEN = 4  # hidden_state()'s floats, after the local part
 VARIANTS = ("now", "clock", "past", "clock+past", "state", "clock+state")
 
 
@@ -73,7 +76,8 @@ def recorded(cache: Path, name: str, seeds: list[int]) -> np.ndarray:
 
 def inputs(episodes: np.ndarray, variant: str, past: int) -> np.ndarray:
     """The local part and the variant's extra columns, ``(episodes, times, 12 + extra)``."""
-    local, hidden = episodes[..., :-HIDDEN], episodes[..., -HIDDEN:]
+    local = episodes[..., :-HIDDEN_STATE_SIZE]
+    hidden = episodes[..., -HIDDEN_STATE_SIZE:]
     count, times, _ = episodes.shape
     extra = []
     if "clock" in variant:
@@ -127,12 +131,12 @@ def main() -> None:
         args.cache, "held-out", [evaluation_seed(0, k) for k in range(args.held_out)]
     )
     recording = time.perf_counter() - start
-    max_horizon = max(late for delay in DELAYS for _, late in [horizons(delay)])
+    max_horizon = max(horizons(delay)[1] for delay in DELAYS)
     results: dict[str, dict] = {}
     for variant in args.variants:
         start = time.perf_counter()
         train_inputs = inputs(training, variant, args.past)
-        extra = train_inputs.shape[2] - (training.shape[2] - HIDDEN)
+        extra = train_inputs.shape[2] - (training.shape[2] - HIDDEN_STATE_SIZE)
         forecaster = OperatorForecaster(
             train_inputs.shape[2], max_horizon, seed=0, extra_inputs=extra
         )
@@ -173,9 +177,13 @@ def main() -> None:
                 results[v]["forecast_mm_by_horizon"][ahead - 1]
                 for v in ("now", "clock+past", "clock+state")
             )
+            if now - state <= 0:
+                print(f"{delay}, {ahead} steps ahead: the clock and the state gain nothing")
+                continue
             print(
-                f"{delay}, {ahead} steps ahead: the past and the clock close "
-                f"{(now - past) / (now - state):.0%} of the hidden state's {now - state:.1f} mm"
+                f"{delay}, {ahead} steps ahead: the clock and the past close "
+                f"{(now - past) / (now - state):.0%} of the {now - state:.1f} mm that the clock "
+                "and the hidden state gain"
             )
 
 

@@ -68,8 +68,17 @@ def test_recording_can_add_the_human_like_operators_hidden_state():
     plain = record_operator(system, [3])
     with_state = record_operator(system, [3], hidden_state=True)
     np.testing.assert_array_equal(with_state[..., :-4], plain)
-    speed = with_state[0, :, -4]
-    assert np.all(speed == speed[1]) and 0.6 <= speed[1] <= 1.0  # one speed an episode
+    speed, paused = with_state[0, :, -4], with_state[0, :, -3]
+    assert np.all(speed == speed[0]) and 0.6 <= speed[0] <= 1.0  # one speed an episode
+    np.testing.assert_array_equal(with_state[0, 0, -3:], 0)  # nothing begun at reset
+    counting = paused[1 : system.episode_steps] > 0
+    assert counting.any()  # this episode pauses
+    np.testing.assert_array_equal(  # a pause counts down a step at a time
+        paused[2 : system.episode_steps + 1][counting],
+        paused[1 : system.episode_steps][counting] - 1,
+    )
+    settling = with_state[0, system.episode_steps :, -4:]
+    assert np.all(settling == settling[0])  # no command over the settling steps
     with pytest.raises(ValueError, match="hidden_state needs the human-like operator"):
         record_operator(point_mass_system(), [0], hidden_state=True)
 

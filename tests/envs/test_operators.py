@@ -162,17 +162,30 @@ def test_the_hidden_state_is_the_speed_the_pause_and_hesitation_left_and_the_pha
         steady, action_size=4, pause_chance=0.2, hesitation_chance=0.2, noise=0.0
     )
     operator.reset({}, np.random.default_rng(0))
+    speed = operator.hidden_state()[0]
+    assert 0.6 <= speed <= 1.0
+    np.testing.assert_array_equal(operator.hidden_state(), [speed, 0, 0, 0])
+    seen = set()
     for _ in range(100):
         command = operator({})[0]
-        speed, paused, hesitating, pushing = operator.hidden_state()
-        assert 0.6 <= speed <= 1.0 and pushing == 0.0  # it varies no push expert
-        if paused:  # a pause this step or more steps of it to come: the hand rests
-            assert command == 0.0 and paused <= operator.pause_steps[1] - 1
-        elif hesitating:
-            assert np.isclose(command, 0.5 * speed * 0.3) or command == 0.0
-    pusher = HumanLikeOperator(ScriptedPushOperator(), action_size=4)
-    pusher.operator._pushing = True
-    assert pusher.hidden_state()[3] == 1.0
+        state = operator.hidden_state()
+        assert state[0] == speed and state[3] == 0.0  # one speed; it varies no push expert
+        if state[1]:  # a pause this step and more steps of it to come: the hand rests
+            assert command == 0.0 and state[1] <= operator.pause_steps[1] - 1
+            seen.add("paused")
+        elif state[2] and command:  # hesitating (a pause's last step rests it still)
+            assert np.isclose(command, 0.5 * speed * operator.hesitation_speed)
+            seen.add("hesitating")
+    assert seen == {"paused", "hesitating"}
+
+
+def test_the_push_expert_says_when_it_pushes() -> None:
+    expert = ScriptedPushOperator()
+    behind = {"observation": np.array([-0.055, 0, 0, 0, 0, 0]), "desired_goal": np.array([1, 0, 0])}
+    assert not expert.pushing
+    expert(behind)  # at the pre-push point, at the block's height: the push begins
+    assert expert.pushing
+    assert HumanLikeOperator(expert, action_size=4).hidden_state()[3] == 1.0
 
 
 def test_minimum_jerk_starts_and_ends_at_rest() -> None:

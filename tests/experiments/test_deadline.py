@@ -168,8 +168,21 @@ def test_a_split_pack_starts_the_seeds_furthest_on(sweep: Path) -> None:
         (run / CHECKPOINT).parent.mkdir()
         (run / CHECKPOINT).write_bytes(b"")
     queue = [[job[f"sac/{CELL}/seed-1"], job[f"sac/{CELL}/seed-2"]]]  # 22 s and 10.8 s left
-    assert names(deadline_in(15, sweep).take(queue)) == [f"sac/{CELL}/seed-2"]
+    held: list[tuple[str, float]] = []
+    soon = datetime.now().astimezone() + timedelta(seconds=10)
+    told = Deadline(soon, sweep, jobs_of(), lambda job, needs, left: held.append((job.name, needs)))
+    assert told.take([list(queue[0])]) is None  # neither fits: each is told its own seconds
+    assert held == [(f"sac/{CELL}/seed-2", pytest.approx(10.8)), (f"sac/{CELL}/seed-1", 22.0)]
+    held.clear()
+    told = Deadline(
+        soon + timedelta(seconds=5),
+        sweep,
+        jobs_of(),
+        lambda job, needs, left: held.append((job.name, needs)),
+    )
+    assert names(told.take(queue)) == [f"sac/{CELL}/seed-2"]
     assert names(queue[0]) == [f"sac/{CELL}/seed-1"]
+    assert held == [(f"sac/{CELL}/seed-1", pytest.approx(32.8))]  # with the seed that starts
 
 
 def test_nothing_starts_once_the_deadline_has_passed(sweep: Path) -> None:

@@ -20,7 +20,7 @@ from pmdc.experiments.report import (
     same_seed_wins,
     write_report,
 )
-from pmdc.experiments.report.document import _steps_per_run
+from pmdc.experiments.report.document import _absent_lines, _steps_per_run
 from pmdc.experiments.report.tables import _failed_episodes
 from pmdc.experiments.rundir import EVALUATION, cpu_model
 from pmdc.experiments.runs import load_run
@@ -222,6 +222,40 @@ def test_the_report_says_what_is_missing(finished_sweep: Path, tmp_path: Path) -
     assert "- `pmdc-absp/paper-250-290`: seeds 0, 1 missing" in report
     assert "- `pd/paper-90-130`: seeds 0, 1 missing" in report
     assert "(1/2 seeds)" in report and "no run finished" in report
+
+
+def test_what_is_not_finished_is_a_line_per_cell(tmp_path: Path) -> None:
+    def run(method: str, seed: int, status: str, steps: int | None, done: int = 0) -> Run:
+        rows = [{"env_steps": str(done)}] if done else []
+        directory = tmp_path / f"{method}/d/seed-{seed}"
+        return Run(method, "d", seed, directory, status, metrics=rows, steps=steps, problem="x")
+
+    runs = [
+        run("pmdc", 0, "unfinished", 160, 80),
+        run("pmdc", 1, "finished", 160),
+        run("pmdc", 2, "failed", 160),
+        run("pmdc", 3, "unfinished", 160, 90),
+        run("pmdc", 4, "damaged", 160),
+        *(run("sac", seed, "missing", 80) for seed in range(5)),
+        run("pd", 0, "unfinished", None),
+        run("pd", 1, "missing", None),
+        run("asac", 0, "unfinished", 80, 10),
+        run("asac", 1, "unfinished", 160, 20),
+    ]
+    assert _absent_lines(runs, tmp_path) == [
+        "- `pmdc/d`: seeds 0, 3 unfinished (80, 90 of 160 steps); seed 2 failed",
+        "- `pmdc/d/seed-4`: damaged: x; delete the run's directory and rerun `pmdc reproduce` "
+        "to train it again",
+        "- `sac/d`: seeds 0–4 missing",
+        "- `pd/d`: seed 0 unfinished; seed 1 missing",
+        "- `asac/d`: seeds 0, 1 unfinished (10 of 80, 20 of 160 steps)",
+    ]
+    idle = [
+        run("sac", 0, "finished", 80),
+        run("sac", 1, "missing", 80),
+        run("pd", 1, "missing", None),
+    ]
+    assert _absent_lines(idle, tmp_path) == ["- seed 1: none of its 2 runs has started"]
 
 
 def test_errors_come_before_any_work(finished_sweep: Path, tmp_path: Path) -> None:

@@ -40,6 +40,7 @@ def forecast_inputs(local: np.ndarray, extra: int = 0) -> np.ndarray:
     (a feature the caller adds: the hand's past, say) pass through as they are.
     """
     local = np.asarray(local, dtype=np.float64)
+    check_integer("extra", extra, minimum=0, maximum=max(local.shape[-1] - 6, 0))
     end = local.shape[-1] - extra
     position, velocity, scene = local[..., :3], local[..., 3:6], local[..., 6:end]
     relative = scene.reshape(*scene.shape[:-1], -1, 3) - position[..., None, :]
@@ -57,11 +58,14 @@ def record_operator(
     site does not depend on the remote, so these are the episodes any controller would see.
     With ``hidden_state`` each time also holds what the operator (a
     :class:`~pmdc.envs.operators.HumanLikeOperator`) holds then and the local site does not
-    see, :meth:`~pmdc.envs.operators.HumanLikeOperator.hidden_state`'s 4 floats, last.
+    see, :meth:`~pmdc.envs.operators.HumanLikeOperator.hidden_state`, last: at each time,
+    what the operator holds for its commands to come. The operator is not called over the
+    settling steps, so its state stays there as the episode's last command left it.
 
     Returns:
         The local part of the observation at every time, ``(episodes, steps + 1, 6 + scene)``
-        (``+ 4`` with ``hidden_state``), the settling steps included.
+        (plus :data:`~pmdc.envs.operators.HIDDEN_STATE_SIZE` with ``hidden_state``), the
+        settling steps included.
     """
     if system.layout != "teleop" or not system.scene:
         raise ValueError(
@@ -259,7 +263,8 @@ class ForecastPD:
 
     Raises:
         ValueError: for a view that is not the local site's with ``command="gains+setpoint"``
-            and ``observation="scene"``, gains outside the bounds or a horizon out of range.
+            and ``observation="scene"``, gains outside the bounds, a horizon out of range or a
+            forecaster that reads other inputs than the local part.
     """
 
     def __init__(
@@ -280,6 +285,12 @@ class ForecastPD:
                 "observation='scene'"
             )
         check_integer("horizon", horizon, minimum=1, maximum=forecaster.max_horizon)
+        if forecaster.extra_inputs or forecaster.input_size != 6 + system.scene_size:
+            raise ValueError(
+                f"ForecastPD's forecaster must read the local part alone ({6 + system.scene_size} "
+                f"inputs, no extra_inputs), got {forecaster.input_size} inputs with "
+                f"extra_inputs={forecaster.extra_inputs}"
+            )
         self.gain_action = system.gain_bounds.action_from_gains(kp, kd)
         self.kp, self.kd, self.horizon = float(kp), float(kd), int(horizon)
         self.env, self.forecaster = env, forecaster

@@ -67,7 +67,7 @@ class ForecastResidual(
         >>> env = pmdc.make_env("pmdc/LocalRemotePointMass-v0", delay="teleop-90-130",
         ...                     command="gains+setpoint", observation="scene",
         ...                     controller="buffer")
-        >>> base = ForecastPD(env, OperatorForecaster(6, max_horizon=4), 20.0, 1.25, horizon=4)
+        >>> base = ForecastPD(env, OperatorForecaster(9, max_horizon=4), 20.0, 1.25, horizon=4)
         >>> ForecastResidual(env, base, packets=False).observation_space.shape  # 15, 5, 4 x 3
         (32,)
         >>> ForecastResidual(env, base).observation_space.shape  # and 5 x (12 + 5) packets, age

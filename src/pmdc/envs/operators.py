@@ -177,6 +177,10 @@ class PathOperator:
         return np.clip(self.gain * (target - position), -1.0, 1.0)
 
 
+#: The length of :meth:`HumanLikeOperator.hidden_state`.
+HIDDEN_STATE_SIZE = 4
+
+
 class HumanLikeOperator:
     """An operator with human-like variation around a deterministic one, seeded per episode.
 
@@ -239,13 +243,14 @@ class HumanLikeOperator:
         self._paused = self._hesitating = 0
 
     def hidden_state(self) -> np.ndarray:
-        """What it holds that its hand's path shows only in part, if at all: 4 floats.
+        """What it holds that its hand's path shows only in part, if at all.
 
         The episode's speed factor, the steps left of the pause it is in and of its hesitation
         (0 when none), and 1 while the operator it varies is pushing (a
         :class:`ScriptedPushOperator` in phase 3; else 0): what :func:`fork_operator`'s copies
         know and the local site does not (``benchmarks/teleop_forecast_state.py`` measures
-        what it is worth to a forecast).
+        what it is worth to a forecast); :data:`HIDDEN_STATE_SIZE` floats. Read after a
+        command, the steps left are those of the commands to come.
         """
         pushing = isinstance(self.operator, ScriptedPushOperator) and self.operator.pushing
         return np.array([self._speed, self._paused, self._hesitating, pushing], dtype=np.float64)

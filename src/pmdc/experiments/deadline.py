@@ -89,8 +89,8 @@ class Deadline:
         root: the sweep directory.
         jobs: every job of the sweep, finished or not: the finished ones measure the costs.
         on_hold: called once for each run first held back, with the seconds the smallest
-            pack with it would take (a split pack's part that fits and this run's seed; one
-            seed of a pack that does not fit at all) and those left before ``at``.
+            pack with it would take (the part of its pack that starts and its seed; its seed
+            alone where none of its pack starts) and those left before ``at``.
     """
 
     def __init__(
@@ -118,25 +118,28 @@ class Deadline:
         for index, pack in enumerate(queue):
             if len(pack) > 1:  # the seeds furthest on first, should it be split
                 pack = sorted(pack, key=self._steps_done, reverse=True)
-            too_long = 0.0  # the smallest pack tried that did not fit: what holding tells
             for size in range(len(pack), 0, -1):
                 seconds = self.seconds(pack[:size], costs)
                 if seconds is None or seconds <= left:
                     if size == len(pack):
                         return queue.pop(index)
                     queue[index] = pack[size:]
-                    self._hold(pack[size:], too_long, left)
+                    self._hold(pack[:size], pack[size:], costs, left)
                     return pack[:size]
-                too_long = seconds
-            self._hold(pack, too_long, left)
+            self._hold([], pack, costs, left)
         return None
 
-    def _hold(self, pack: Sequence[Job], needs: float, left: float) -> None:
-        """Tell ``on_hold`` of the runs of ``pack`` not held back before."""
-        for job in pack:
+    def _hold(
+        self, starting: Sequence[Job], held: Sequence[Job], costs: MeasuredCosts, left: float
+    ) -> None:
+        """Tell ``on_hold`` of each run ``held`` not held back before, with ``starting``'s seeds.
+
+        What it is told a run needs is the pack of the seeds that start and that run's.
+        """
+        for job in held:
             if job.name not in self.held:
                 self.held.add(job.name)
-                self.on_hold(job, needs, left)
+                self.on_hold(job, self.seconds([*starting, job], costs) or 0.0, left)
 
     def seconds(self, pack: Sequence[Job], costs: MeasuredCosts) -> float | None:
         """The wall time ``pack`` needs at ``costs``; ``None``: nothing of its kind measured."""

@@ -205,7 +205,8 @@ def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:
     """What is not finished, one line per cell; a seed with no run begun at all is one line.
 
     A cell's line names its seeds by status: ``seeds 0, 3 unfinished (80020, 80074 of 160000
-    steps); seeds 1–4 missing``. A damaged run has a line of its own, with what to do.
+    steps); seeds 1, 2, 4 missing``; a failed run's error is in its directory's
+    ``error.txt``. A damaged run has a line of its own, with what to do.
     """
     idle = {
         seed
@@ -242,12 +243,17 @@ def _absent_lines(runs: Sequence[Run], directory: Path) -> list[str]:
 
 
 def _steps_so_far(runs: Sequence[Run]) -> str:
-    """`` (80020, 80074 of 160000 steps)``: the learned runs' steps so far, of those asked."""
+    """`` (80020, 80074 of 160000 steps)``: the learned runs' steps so far, of those asked.
+
+    Each run's own ``of`` where they were asked for different steps; nothing for a reference
+    row's runs, which count no steps.
+    """
     if any(run.steps is None for run in runs):
         return ""
-    asked = {run.steps for run in runs}
-    done = ", ".join(str(run.steps_done) for run in runs)
-    return f" ({done} of {asked.pop()} steps)" if len(asked) == 1 else f" ({done} steps)"
+    if len({run.steps for run in runs}) == 1:
+        done = ", ".join(str(run.steps_done) for run in runs)
+        return f" ({done} of {runs[0].steps} steps)"
+    return f" ({', '.join(f'{run.steps_done} of {run.steps}' for run in runs)} steps)"
 
 
 def _seeds(seeds: Sequence[int]) -> str:
