@@ -30,7 +30,7 @@ are 2 and 4), and last the share of the gap between ``now`` and ``clock+state`` 
 
     python benchmarks/teleop_forecast_state.py --out results/teleop-forecast-state/state.json \\
         [--cache runs/teleop-forecast-state] [--episodes 400] [--held-out 100] [--past 16] \\
-        [--gradient-steps 6000]
+        [--gradient-steps 6000] [--hidden 256 256]
 """
 
 from __future__ import annotations
@@ -115,10 +115,11 @@ def main() -> None:
     parser.add_argument("--held-out", type=int, default=100)
     parser.add_argument("--past", type=int, default=16)
     parser.add_argument("--gradient-steps", type=int, default=6000)
+    parser.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="layer widths")
     parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
     args = parser.parse_args()
-    for name in ("episodes", "held_out", "past", "gradient_steps"):
-        if getattr(args, name) < 1:
+    for name in ("episodes", "held_out", "past", "gradient_steps", "hidden"):
+        if min(np.atleast_1d(getattr(args, name))) < 1:
             parser.error(
                 f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}"
             )
@@ -138,7 +139,7 @@ def main() -> None:
         train_inputs = inputs(training, variant, args.past)
         extra = train_inputs.shape[2] - (training.shape[2] - HIDDEN_STATE_SIZE)
         forecaster = OperatorForecaster(
-            train_inputs.shape[2], max_horizon, seed=0, extra_inputs=extra
+            train_inputs.shape[2], max_horizon, hidden=args.hidden, seed=0, extra_inputs=extra
         )
         losses = forecaster.fit(train_inputs, gradient_steps=args.gradient_steps)
         results[variant] = {
@@ -158,6 +159,8 @@ def main() -> None:
         {
             "training_episodes": args.episodes,
             "held_out_episodes": args.held_out,
+            "hidden": args.hidden,
+            "gradient_steps": args.gradient_steps,
             "past": args.past,
             "recording_seconds": recording,
             "variants": results,
