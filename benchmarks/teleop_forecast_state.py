@@ -41,6 +41,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from teleop_forecast_pd import forecast_error  # the same measure of a forecast
 
 from pmdc.correction.forecast import OperatorForecaster, record_operator
 from pmdc.delays import PRESETS, parse_delay
@@ -52,7 +53,6 @@ from pmdc.learning.nets import fast_cpu_settings
 ENV = "pmdc/LocalRemotePush-v0"
 SYSTEM = {"operator": "human", "command": "gains+setpoint", "observation": "scene"}
 DELAYS = tuple(name for name in PRESETS if name.startswith("teleop-") and name != "teleop-wifi")
-EPISODE_STEPS = 50
 VARIANTS = ("now", "clock", "past", "clock+past", "state", "clock+state")
 
 
@@ -98,13 +98,10 @@ def errors_by_horizon(
     forecaster: OperatorForecaster, held_out: np.ndarray, max_horizon: int
 ) -> list[float]:
     """Mean distance (mm) of the forecast at each horizon, targets within the episode."""
-    forecasts = forecaster.predict(held_out)
-    errors = []
-    for ahead in range(1, max_horizon + 1):
-        later = held_out[:, ahead : EPISODE_STEPS + 1, :3]
-        guess = forecasts[:, : EPISODE_STEPS + 1 - ahead, ahead - 1]
-        errors.append(1000 * float(np.linalg.norm(guess - later, axis=-1).mean()))
-    return errors
+    return [
+        forecast_error(forecaster, held_out, ahead)["forecast_mm"]
+        for ahead in range(1, max_horizon + 1)
+    ]
 
 
 def main() -> None:

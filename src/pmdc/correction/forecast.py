@@ -16,7 +16,7 @@ sees every position relative to the hand, so it generalises over where the scene
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -71,18 +71,18 @@ def record_operator(
         raise ValueError(
             "record_operator needs a system built with layout='teleop' and observation='scene'"
         )
-    operator = system.operator
-    if hidden_state and not isinstance(operator, HumanLikeOperator):
-        raise ValueError(
-            "hidden_state needs the human-like operator (operator='human'), got "
-            f"{type(operator).__name__}"
-        )
+    state: Callable[[], np.ndarray] | None = None
+    if hidden_state:
+        if not isinstance(system.operator, HumanLikeOperator):
+            raise ValueError(
+                "hidden_state needs the human-like operator (operator='human'), got "
+                f"{type(system.operator).__name__}"
+            )
+        state = system.operator.hidden_state
 
     def now() -> np.ndarray:
         local = system.latest_observation[LOCAL_START:]
-        if isinstance(operator, HumanLikeOperator) and hidden_state:
-            return np.concatenate([local, operator.hidden_state()])
-        return local.copy()
+        return local.copy() if state is None else np.concatenate([local, state()])
 
     episodes = []
     for seed in seeds:
