@@ -67,13 +67,13 @@ def alpha_of(delay: str) -> int:
     return action.max_steps
 
 
-def episodes_file(cache: Path, seed: int, episodes: int) -> np.ndarray:
-    path = cache / f"operator-episodes-seed{seed}-{episodes}.npz"
-    seeds = [episode_seed(seed, k) for k in range(episodes)]
+def recorded(cache: Path, name: str, seeds: list[int], hidden_state: bool = False) -> np.ndarray:
+    """The operator's episodes of ``seeds`` (``record_operator``), recorded once into ``cache``."""
+    path = cache / f"{name}.npz"
     if path.is_file():
         return np.load(path)["local"]
     system = gym.make(ENV, layout="teleop", **SYSTEM).unwrapped
-    local = record_operator(system, seeds)
+    local = record_operator(system, seeds, hidden_state=hidden_state)
     system.close()
     np.savez_compressed(path, local=local)
     return local
@@ -143,7 +143,8 @@ def main() -> None:
     for directory in (args.out, args.cache):
         directory.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    local = episodes_file(args.cache, args.seed, args.episodes)
+    seeds = [episode_seed(args.seed, k) for k in range(args.episodes)]
+    local = recorded(args.cache, f"operator-episodes-seed{args.seed}-{args.episodes}", seeds)
     recording = time.perf_counter() - start
     max_horizon = max(alpha_of(delay) for delay in DELAYS) + 1 + EXTRA_HORIZON
     forecaster = OperatorForecaster(local.shape[2], max_horizon, seed=args.seed)

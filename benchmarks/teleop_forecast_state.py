@@ -39,19 +39,16 @@ import argparse
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
-from teleop_forecast_pd import forecast_error  # the same measure of a forecast
+from teleop_forecast_pd import forecast_error, recorded  # the same measure and recording
 
-from pmdc.correction.forecast import OperatorForecaster, record_operator
+from pmdc.correction.forecast import OperatorForecaster
 from pmdc.delays import PRESETS, parse_delay
 from pmdc.envs.operators import HIDDEN_STATE_SIZE
 from pmdc.experiments.evaluation import episode_seed, evaluation_seed
 from pmdc.experiments.rundir import atomic_write_json
 from pmdc.learning.nets import fast_cpu_settings
 
-ENV = "pmdc/LocalRemotePush-v0"
-SYSTEM = {"operator": "human", "command": "gains+setpoint", "observation": "scene"}
 DELAYS = tuple(name for name in PRESETS if name.startswith("teleop-") and name != "teleop-wifi")
 VARIANTS = ("now", "clock", "past", "clock+past", "state", "clock+state")
 
@@ -60,18 +57,6 @@ def horizons(delay: str) -> tuple[int, int]:
     """``d_min + 1`` (the foresight floor's) and ``alpha + 1`` (the buffer's landing)."""
     action, _ = parse_delay(delay).distributions(40)
     return action.min_steps + 1, action.max_steps + 1
-
-
-def recorded(cache: Path, name: str, seeds: list[int]) -> np.ndarray:
-    """The episodes with the operator's hidden state, recorded once into ``cache``."""
-    path = cache / f"operator-state-{name}-{len(seeds)}.npz"
-    if path.is_file():
-        return np.load(path)["local"]
-    system = gym.make(ENV, layout="teleop", **SYSTEM).unwrapped
-    local = record_operator(system, seeds, hidden_state=True)
-    system.close()
-    np.savez_compressed(path, local=local)
-    return local
 
 
 def inputs(episodes: np.ndarray, variant: str, past: int) -> np.ndarray:
@@ -124,9 +109,17 @@ def main() -> None:
     args.cache.mkdir(parents=True, exist_ok=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    training = recorded(args.cache, "training", [episode_seed(0, k) for k in range(args.episodes)])
+    training = recorded(
+        args.cache,
+        f"operator-state-training-{args.episodes}",
+        [episode_seed(0, k) for k in range(args.episodes)],
+        hidden_state=True,
+    )
     held_out = recorded(
-        args.cache, "held-out", [evaluation_seed(0, k) for k in range(args.held_out)]
+        args.cache,
+        f"operator-state-held-out-{args.held_out}",
+        [evaluation_seed(0, k) for k in range(args.held_out)],
+        hidden_state=True,
     )
     recording = time.perf_counter() - start
     max_horizon = max(horizons(delay)[1] for delay in DELAYS)
