@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from pmdc.cli import main
-from pmdc.experiments.costs import MeasuredCosts
+from pmdc.experiments.costs import MeasuredCosts, RunCost, relative_cost
 from pmdc.experiments.deadline import Deadline, parse_until
 from pmdc.experiments.grids import Job, load_grid
 from pmdc.experiments.rundir import CHECKPOINT, cpu_model
@@ -122,6 +122,49 @@ def test_a_row_measured_on_this_machines_cpu_is_costed_by_those_runs(sweep: Path
     queue = [jobs_of(("sac",))[2:]]
     assert deadline_in(60, sweep).take(queue) is None  # 88 s here; 55 s the median of both
     assert names(deadline_in(100, sweep).take(queue)) == [f"sac/{CELL}/seed-2"]
+
+
+def test_a_row_not_measured_on_this_cpu_is_scaled_by_the_rows_measured_on_both(
+    sweep: Path,
+) -> None:
+    # SAC: 20 ms a seed-step elsewhere (the fixture's seed 0), 10 ms here; PMDC measured only
+    # elsewhere (40 ms, seeds together), so here at half that.
+    write_run(
+        sweep / f"sac/{CELL}/seed-1", summary={"steps": 1_100, "wall_time": 11.0, "cpu": "ours"}
+    )
+    runs = deadline_in(3600, sweep).runs
+    assert (
+        relative_cost([[RunCost(0.02, False, None), RunCost(0.01, False, "ours")]], "ours") == 0.5
+    )
+    assert MeasuredCosts.of(sweep, runs, "ours").median("pmdc") == pytest.approx(0.02)
+    assert MeasuredCosts.of(sweep, runs, "a third").median("pmdc") == pytest.approx(0.04)
+    assert MeasuredCosts.of(sweep, runs).median("pmdc") == pytest.approx(0.04)
+    # Reference rows scale by the reference rows measured on both alone: PD has none here.
+    assert MeasuredCosts.of(sweep, runs, "ours").median("pd") == pytest.approx(30.0)
+    write_run(sweep / f"pd/{CELL}/seed-1", summary={"steps": 0, "wall_time": 10.0, "cpu": "ours"})
+    assert MeasuredCosts.of(sweep, runs, "ours").median("pd") == pytest.approx(10.0)
+    assert MeasuredCosts.of(sweep, runs, "ours").median("pmdc") == pytest.approx(0.02)
+
+
+def test_the_relative_cost_compares_seeds_together_with_seeds_together() -> None:
+    row = [
+        RunCost(0.04, True, "theirs"),
+        RunCost(0.10, False, "theirs"),
+        RunCost(0.01, True, "ours"),
+        RunCost(0.07, False, "ours"),
+    ]
+    assert relative_cost([row], "ours") == pytest.approx(0.25)
+    alone = [
+        RunCost(0.04, True, "theirs"),
+        RunCost(0.10, False, "theirs"),
+        RunCost(0.07, False, "ours"),
+    ]
+    assert relative_cost([alone], "ours") == pytest.approx(0.7)
+    mixed = [RunCost(0.04, True, "theirs"), RunCost(0.03, False, "ours")]
+    assert relative_cost([mixed], "ours") == pytest.approx(0.75)
+    assert relative_cost([row[:2]], "ours") is None  # nothing measured here
+    assert relative_cost([row, mixed], None) is None
+    assert relative_cost([row, alone, mixed], "ours") == pytest.approx(0.7)  # their median
 
 
 def names(pack: list[Job] | None) -> list[str] | None:

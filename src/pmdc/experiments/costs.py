@@ -9,7 +9,9 @@ runs trained one per process overstate; the others give the cost of a seed alone
 unfinished learned run has the steps of its last finished episode (``metrics.csv``); it resumes
 from its last checkpoint (:func:`resume_point`), up to ``checkpoint_every`` steps before.
 Runs are measured on whatever machines trained them; given a CPU (``summary.json``'s ``cpu``), a
-row that has runs measured on it counts those alone.
+row that has runs measured on it counts those alone, and a row that has none counts its runs at
+that CPU's speed relative to the others' (:func:`relative_cost`), where the rows measured both
+on it and elsewhere say what that is.
 
 Read by :mod:`pmdc.experiments.progress` (the compute a sweep has left) and
 :mod:`pmdc.experiments.deadline` (which packs fit before a time).
@@ -19,7 +21,7 @@ from __future__ import annotations
 
 import csv
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -59,18 +61,32 @@ class MeasuredCosts:
             runs: each ``(name, steps)``: the run ``<row>/<delay>/seed-<s>`` under ``root`` and
                 the steps it is to have (``None`` for a reference row).
             cpu: a CPU as runs record it (:func:`~pmdc.experiments.rundir.cpu_model`): a row
-                with finished runs measured on it counts only those.
+                with finished runs measured on it counts only those; one without counts its
+                runs scaled by :func:`relative_cost` of the rows of its kind (learned or
+                reference), where any row of that kind was measured both on ``cpu`` and
+                elsewhere.
         """
         by_row: dict[str, list[RunCost]] = defaultdict(list)
+        learned_rows: set[str] = set()
         for name, steps in runs:
             measured = run_cost(root / name, learned=steps is not None)
             if measured is not None:
                 by_row[row_of(name)].append(measured)
+                if steps is not None:
+                    learned_rows.add(row_of(name))
+        scale = {
+            learned: relative_cost(
+                [finished for row, finished in by_row.items() if (row in learned_rows) == learned],
+                cpu,
+            )
+            for learned in (True, False)
+        }
         costs = cls()
         for row, finished in by_row.items():
             here = [run for run in finished if cpu is not None and run.cpu == cpu]
+            factor = 1.0 if here else (scale[row in learned_rows] or 1.0)
             for run in here or finished:
-                (costs.together if run.with_others else costs.alone)[row].append(run.cost)
+                (costs.together if run.with_others else costs.alone)[row].append(run.cost * factor)
         return costs
 
     def median(self, row: str, *, together: bool = True) -> float | None:
@@ -82,6 +98,32 @@ class MeasuredCosts:
         first, second = (self.together, self.alone) if together else (self.alone, self.together)
         costs = first.get(row) or second.get(row)
         return float(np.median(costs)) if costs else None
+
+
+def relative_cost(rows: Iterable[Sequence[RunCost]], cpu: str | None) -> float | None:
+    """What a run costs on ``cpu`` relative to the other CPUs the runs were measured on.
+
+    The median, over the rows (each its finished runs) measured both on ``cpu`` and elsewhere,
+    of the row's median cost on ``cpu`` over its median cost elsewhere: seeds trained together
+    against seeds together where the row has both kinds on both sides, else seeds alone against
+    alone, else all its runs against all. A run that records no CPU counts as elsewhere.
+    ``None`` where no row was measured on both (or ``cpu`` is ``None``).
+    """
+    if cpu is None:
+        return None
+    ratios = []
+    for finished in rows:
+        here = [run for run in finished if run.cpu == cpu]
+        elsewhere = [run for run in finished if run.cpu != cpu]
+        if not (here and elsewhere):
+            continue
+        for kind in (True, False, None):
+            ours = [run.cost for run in here if kind is None or run.with_others == kind]
+            theirs = [run.cost for run in elsewhere if kind is None or run.with_others == kind]
+            if ours and theirs and np.median(theirs) > 0:
+                ratios.append(float(np.median(ours) / np.median(theirs)))
+                break
+    return float(np.median(ratios)) if ratios else None
 
 
 def row_of(name: str) -> str:

@@ -11,18 +11,19 @@ measured costs (:mod:`pmdc.experiments.costs`) say will end before it, in the gr
 - a pack that does not fit even in part waits, and the packs after it are tried: cheaper ones,
   a later column's classical rows, say, may fit where it does not.
 
-A pack's time is its runs' steps left (from the checkpoints they resume from) at its method's
-median cost per seed-step, that of seeds trained together for a pack of two or more (where the row
-has none, of a seed alone), of a seed alone for one (where it has none, of seeds together); or its
+A pack's time is its runs' steps left (from the checkpoints they resume from) at its method's median
+cost per seed-step, that of seeds trained together for a pack of two or more (where the row has
+none, of a seed alone), of a seed alone for one (where it has none, of seeds together); or its
 reference row's median wall time. A row with finished runs on this machine's kind of CPU is costed
-by those alone, even where that means a seed alone's cost for a pack. A split pack keeps the seeds
-with the fewest steps left. A row with no finished run yet is charged the costliest measured row of
-its kind (learned or reference); a pack of a sweep that has measured nothing of its kind starts,
-since nothing says it will not fit, as long as the deadline has not passed. A pack already running
-is not stopped at the deadline. The first time a run is held back, ``on_hold`` is told (``pmdc
-reproduce`` prints a ``waiting`` line), so that a sweep stopped before its end says which runs it
-had held back by then (not those queued behind a pack that fits, nor any once the deadline has
-passed).
+by those alone, even where that means a seed alone's cost for a pack; a row without, by its runs
+elsewhere scaled to this CPU (:func:`~pmdc.experiments.costs.relative_cost`). A split pack keeps the
+seeds with the fewest steps left. A row with no finished run yet is charged the costliest measured
+row of its kind (learned or reference); a pack of a sweep that has measured nothing of its kind
+starts, since nothing says it will not fit, as long as the deadline has not passed. A pack already
+running is not stopped at the deadline. The first time a run is held back, ``on_hold`` is told
+(``pmdc reproduce`` prints a ``waiting`` line), so that a sweep stopped before its end says which
+runs it had held back by then (not those queued behind a pack that fits, nor any once the deadline
+has passed).
 
 The estimate leaves out a process's start and a run's final evaluation, and seeds trained
 together cost a little more each in a smaller pack than in the cells of five that measure

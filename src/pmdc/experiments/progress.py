@@ -95,8 +95,8 @@ def core_seconds_left(
 ) -> tuple[float, list[str]]:
     """Core-seconds the unfinished runs need, at the sweep's measured costs.
 
-    With ``cpu``, a row with finished runs on that CPU is costed by those alone
-    (:meth:`~pmdc.experiments.costs.MeasuredCosts.of`).
+    With ``cpu``, a row with finished runs on that CPU is costed by those alone, one without by
+    its runs elsewhere scaled to it (:meth:`~pmdc.experiments.costs.MeasuredCosts.of`).
 
     Returns:
         The estimate, and the rows (methods or reference rows) with unfinished runs but no
@@ -119,7 +119,8 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
     """The progress of the sweep in ``out`` in words.
 
     A line per learned cell and per reference row (its delays together), then what is left:
-    core-hours (at the costs measured on this machine's kind of CPU, where a row has them), and
+    core-hours (at the costs measured on this machine's kind of CPU where a row has them, else
+    at its costs elsewhere scaled to this CPU), and
     hours on ``workers`` parallel runs (default: one per CPU this process may use, as ``pmdc
     reproduce`` has), a lower bound since the last runs leave workers idle.
 
@@ -155,7 +156,7 @@ def describe(out: str | os.PathLike[str], workers: int | None = None) -> str:
         hours = seconds / 3600
         left = (
             f"at least {hours:.1f} core-hours left ({hours / workers:.1f} h on {workers} "
-            "workers) at the finished runs' costs, this machine's CPU's where measured"
+            "workers) at the finished runs' costs on this machine's CPU, or scaled to it"
         )
         if unmeasured:
             left += f", not counting {', '.join(unmeasured)} (no finished run yet)"
