@@ -105,8 +105,8 @@ def relative_cost(rows: Iterable[Sequence[RunCost]], cpu: str | None) -> float |
 
     The median, over the rows (each its finished runs) measured both on ``cpu`` and elsewhere,
     of the row's median cost on ``cpu`` over its median cost elsewhere: seeds trained together
-    against seeds together where the row has both kinds on both sides, else seeds alone against
-    alone, else all its runs against all. A run that records no CPU counts as elsewhere.
+    against seeds together where both sides have such runs, else seeds alone against alone,
+    else all its runs against all. A run that records no CPU counts as elsewhere.
     ``None`` where no row was measured on both (or ``cpu`` is ``None``).
     """
     if cpu is None:
