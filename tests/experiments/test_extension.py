@@ -145,6 +145,10 @@ def test_the_sweep_extends_the_cells_its_pass_finished(
         rows = read_metrics(run / "metrics.csv")
         ends = [int(row["env_steps"]) for row in rows]
         assert ends == sorted(ends) and ends[-1] >= 900
+        (kept,) = run.glob("summary-*.json")  # its figures at the grid's steps, set aside
+        steps = json.loads(kept.read_text())["steps"]
+        assert kept.name == f"summary-{steps}.json" and 600 <= steps < 900
+        assert (run / f"evaluation-{steps}.npz").is_file()
     assert {cell.steps_per_run for cell in sweep_progress(out)} == {900}
     before = (out / "sac/paper-90-130/seed-0/metrics.csv").read_text().splitlines()
     again = run_sweep(grid, out, workers=2, on_extend=told.append)
@@ -162,3 +166,7 @@ def test_the_sweep_extends_the_cells_its_pass_finished(
     assert {outcome.status for outcome in outcomes} == {"done"}
     assert told == ["sac/paper-90-130", "sac/paper-90-130"]
     assert {run.status for run in collect(out)[2]} == {"finished"}
+    for seed in (0, 1):
+        run = out / f"sac/paper-90-130/seed-{seed}"
+        kept = sorted(json.loads(path.read_text())["steps"] for path in run.glob("summary-*"))
+        assert len(kept) == 2 and kept[0] < 900 <= kept[1] < 1200  # at 600 steps, at 900

@@ -158,6 +158,31 @@ def remove_temporaries(folder: str | os.PathLike[str]) -> None:
             temporary.unlink(missing_ok=True)
 
 
+def superseded(name: str, steps: int) -> str:
+    """The name a finished run's ``name`` (its summary or evaluation) keeps as the run trains on.
+
+    ``summary.json`` of a run of 80,000 steps becomes ``summary-80000.json``.
+    """
+    stem, dot, suffix = name.partition(".")
+    return f"{stem}-{steps}{dot}{suffix}"
+
+
+def set_aside_finished(run: str | os.PathLike[str]) -> None:
+    """Keep a finished run's summary and evaluation under :func:`superseded` names.
+
+    A finished run given more steps (the extension rule) is unfinished again: without this,
+    its figures at its shorter steps would be gone once it goes on (``pmdc publish`` copies
+    them with the rest). The trainer has refused a summary with no step count before.
+    """
+    run = Path(run)
+    if not (run / SUMMARY).is_file():
+        return
+    steps = int(read_json(run / SUMMARY)["steps"])
+    if (run / EVALUATION).is_file():
+        (run / EVALUATION).replace(run / superseded(EVALUATION, steps))
+    (run / SUMMARY).replace(run / superseded(SUMMARY, steps))  # last: until then it is finished
+
+
 def is_finished(run: str | os.PathLike[str], steps: int | None = None) -> bool:
     """Whether ``run`` holds a finished run (its ``summary.json``), of at least ``steps``.
 

@@ -58,6 +58,7 @@ from pmdc.experiments.rundir import (
     exclusive,
     read_json,
     remove_temporaries,
+    set_aside_finished,
 )
 from pmdc.experiments.settings import (
     PMDCConfig,
@@ -497,7 +498,7 @@ def _train_held(
                 envs.append(_build_env(config, bases[-1]))
             runs = []
             for (_, config, path, checkpoint), env, base in zip(pending, envs, bases, strict=True):
-                (path / SUMMARY).unlink(missing_ok=True)  # a finished run extended is unfinished
+                set_aside_finished(path)  # a finished run extended is unfinished
                 atomic_write_json(path / CONFIG, config.as_dict())  # first: now a run's directory
                 if base is not None:
                     save_residual_base(path, base)
