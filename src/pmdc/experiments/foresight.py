@@ -20,6 +20,10 @@ only its past), so the true floor of a controller that sees only the past is hig
 and the remote is taken to sit on the forecast exactly, which no PD does; a forecast from
 finitely many samples is a little worse than the exact one (``floor_half``, from half the
 samples, shows how much).
+
+Its counterpart from above is :func:`no_link_errors`: how closely a remote that hears nothing
+from the link tracks (a point, or a path in time, fitted to other episodes of the operator). A
+controller that tracks worse has made nothing of what the link told it.
 """
 
 from __future__ import annotations
@@ -55,6 +59,50 @@ def geometric_median(
             return moved
         estimate = moved
     return estimate
+
+
+def no_link_errors(positions: np.ndarray, operating: np.ndarray) -> dict[str, np.ndarray]:
+    """The tracking error (m) of each group of episodes under a remote that ignores the link.
+
+    ``positions`` are the operator's hand, ``(groups, episodes, steps, 3)`` (a group: one seed's
+    evaluation episodes); ``operating`` marks the steps the tracking error averages,
+    ``(groups, episodes, steps)``. Each group is scored on a remote fitted to the other groups'
+    episodes, the best it could do knowing only the operator's habits and the clock: ``point``
+    holds it on the geometric median of all their positions, ``path`` at each step on the
+    geometric median of their positions at that step (``point`` where none operates then).
+    Returns each's mean distance to the operator per group, ``(groups,)``.
+
+    Raises:
+        ValueError: for fewer than 2 groups, or shapes that do not match.
+    """
+    positions, operating = np.asarray(positions, dtype=np.float64), np.asarray(operating, bool)
+    if positions.ndim != 4 or positions.shape[-1] != 3 or positions.shape[0] < 2:
+        raise ValueError(
+            f"positions must be (groups >= 2, episodes, steps, 3), got shape {positions.shape}"
+        )
+    if operating.shape != positions.shape[:-1]:
+        raise ValueError(
+            f"operating must have shape {positions.shape[:-1]} (positions' without the last "
+            f"axis), got {operating.shape}"
+        )
+    errors: dict[str, list[float]] = {"point": [], "path": []}
+    for group in range(positions.shape[0]):
+        others = np.delete(positions, group, axis=0).reshape(-1, *positions.shape[2:])
+        others_operating = np.delete(operating, group, axis=0).reshape(-1, positions.shape[2])
+        point = geometric_median(others[others_operating])
+        path = np.array(
+            [
+                geometric_median(others[others_operating[:, step], step])
+                if others_operating[:, step].any()
+                else point
+                for step in range(positions.shape[2])
+            ]
+        )
+        scored = operating[group]
+        for name, target in (("point", point), ("path", path)):
+            distance = np.linalg.norm(positions[group] - target, axis=-1)
+            errors[name].append(float(distance[scored].mean()))
+    return {name: np.array(values) for name, values in errors.items()}
 
 
 @dataclass(frozen=True)
