@@ -20,6 +20,7 @@ from pmdc.experiments.report.teleop import (
     setpoint_errors,
     table_against_classical,
     table_goal,
+    table_no_link,
     table_predictive,
     table_setpoint,
     table_training,
@@ -122,6 +123,33 @@ def test_the_tracking_error_is_split_at_the_setpoint(tmp_path: Path) -> None:
     assert table_setpoint(GRID, cells)[-1] == "| forecast PD (direct forecast, hold) | – |"
     assert "| SAC | 10.0 / 20.0 |" in table_setpoint(GRID, cells)
     assert setpoint_errors(Run("sac", DELAY, 0, tmp_path / "none", "finished")) is None
+
+
+def test_the_no_link_table_scores_each_row_against_a_remote_that_ignores_the_link(
+    tmp_path: Path,
+) -> None:
+    # Seed 0's operator stays at the origin, seed 1's 1 m away: a remote fitted to the other
+    # seed's episodes misses each by 1 m; a settling step, far off, is not scored.
+    runs = []
+    for seed in (0, 1):
+        local = np.zeros((2, 3, 3))
+        local[..., 0] = seed
+        local[:, 2] = 9.0
+        folder = tmp_path / f"seed-{seed}"
+        folder.mkdir()
+        Evaluation(
+            rewards=np.zeros((2, 3)),
+            local_positions=local,
+            remote_positions=local,
+            settling=np.array([[False, False, True]] * 2),
+        ).save(folder / "evaluation.npz")
+        summary = {"eval_tracking_error": 0.5}
+        runs.append(Run("pd", DELAY, seed, folder, "finished", summary=summary))
+        runs.append(Run("sac", DELAY, seed, Path("."), "finished", {"eval_tracking_error": 1.2}))
+    table = table_no_link(GRID, Cells(runs, seeds=2))
+    assert table[2] == "| remote ignoring the link (mm) | 1000.0 |"
+    assert "| SAC | -20% |" in table and "| fixed-gain PD, grid-tuned | 50% |" in table
+    assert table_no_link(GRID, Cells(runs[:2], seeds=2)) == []  # one seed: nothing to fit to
 
 
 def _trained(method: str, seed: int, errors: list[float], steps: int = 800) -> Run:

@@ -57,6 +57,7 @@ BLOCKS = (
     "teleop-goal",
     "teleop-training",
     "teleop-setpoint",
+    "teleop-no-link",
     "teleop-predictive",
 )
 
@@ -132,6 +133,7 @@ def _teleoperation_section(grid: Grid, cells: Cells, curves: bool) -> list[str]:
         *mark("teleop-training", teleop.table_training(grid, cells)),
         "",
         *_setpoint_lines(grid, cells),
+        *_no_link_lines(grid, cells),
         *_predictive_lines(grid, cells),
         "### Teleoperation metrics",
         "",
@@ -157,6 +159,23 @@ def _predictive_lines(grid: Grid, cells: Cells) -> list[str]:
         "seeds; and what the seeds chose:",
         "",
         *mark("teleop-predictive", table),
+        "",
+    ]
+
+
+def _no_link_lines(grid: Grid, cells: Cells) -> list[str]:
+    """What each row makes of the link, against a remote that ignores it."""
+    table = teleop.table_no_link(grid, cells)
+    if not table:
+        return []
+    return [
+        "What each row makes of the link: the share of the tracking error of a remote that "
+        "ignores the link that the row takes away (interquartile means; negative: it tracks "
+        "worse). That remote is fitted to the operator's other seeds' evaluation episodes and "
+        "scored on each seed's own, held on one point or moved along the operator's typical "
+        "path in time, whichever tracks better (`pmdc.experiments.foresight.no_link_errors`):",
+        "",
+        *mark("teleop-no-link", table),
         "",
     ]
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.extension import CURVE_WINDOWS, mean_curve, still_falls
+from pmdc.experiments.foresight import no_link_errors
 from pmdc.experiments.grids import Grid, is_pd_row
 from pmdc.experiments.report.collect import Cells, Run
 from pmdc.experiments.report.statistics import improvement_probability, iqm, iqm_interval
@@ -218,6 +219,55 @@ def setpoint_errors(run: Run) -> tuple[float, float] | None:
     ahead = np.linalg.norm(evaluation.setpoints - evaluation.local_positions, axis=-1)
     assert evaluation.setpoint_errors is not None
     return float(ahead[operating].mean()), float(evaluation.setpoint_errors[operating].mean())
+
+
+def no_link_level(grid: Grid, cells: Cells, delay: str) -> float | None:
+    """How closely a remote that ignores the link tracks at ``delay`` (m), or None.
+
+    :func:`~pmdc.experiments.foresight.no_link_errors` on the operator's paths in the best
+    classical controller's evaluations there (every row is evaluated on the same operator),
+    each seed scored on a remote fitted to the others: the interquartile mean over seeds of the
+    better of its two remotes (a point, a path in time). None with fewer than 2 seeds recorded.
+    """
+    best = best_classical(grid, cells, delay)
+    paths = [run.directory / EVALUATION for run in cells.get(best, delay)] if best else []
+    evaluations = [Evaluation.load(path) for path in paths if path.is_file()]
+    evaluations = [e for e in evaluations if e.settling is not None]
+    if len(evaluations) < 2 or len({e.local_positions.shape for e in evaluations}) > 1:
+        return None
+    errors = no_link_errors(
+        np.stack([e.local_positions for e in evaluations]),
+        np.stack([~e.settling for e in evaluations]),  # type: ignore[operator]
+    )
+    return min(iqm(values) for values in errors.values())
+
+
+def table_no_link(grid: Grid, cells: Cells) -> list[str]:
+    """Per cell, the share it takes away of the no-link remote's error (:func:`no_link_level`).
+
+    What the row has made of the link (negative: it tracks worse than ignoring it). The first
+    row gives that remote's error (mm); [] where no delay has it.
+    """
+    levels = {delay: no_link_level(grid, cells, delay) for delay in grid.delays}
+    if not any(level is not None for level in levels.values()):
+        return []
+    rows = [
+        [
+            "remote ignoring the link (mm)",
+            *("–" if level is None else f"{1000 * level:.1f}" for level in levels.values()),
+        ]
+    ]
+    for method in row_methods(grid):
+        row = [method_label(grid, method)]
+        for delay, level in levels.items():
+            errors = tracking_by_seed(cells.get(method, delay))
+            if not errors or level is None:
+                row.append("–")
+                continue
+            share = 1 - iqm(list(errors.values())) / level
+            row.append(f"{share:.0%}{cells.count(method, delay)}")
+        rows.append(row)
+    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
 
 
 def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
