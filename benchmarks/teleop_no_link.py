@@ -3,15 +3,15 @@
 The foresight floor (``teleop_foresight_floor.py``) bounds the tracking error from below; this
 bounds from above what a row has made of the link at all. A remote that hears nothing from the
 link, fitted to other episodes of the same operator
-(:func:`pmdc.experiments.foresight.no_link_errors`), tracks the same at every delay: ``point``
-holds the remote on one point, ``path`` moves it along the operator's typical path in time.
-Each seed is scored on a remote fitted to the other seeds' held-out evaluation episodes (every
-row of the sweep is evaluated on the same operator, checked here), so either is a controller
-any row could have been, and a row that tracks worse has done less than nothing.
+(:func:`pmdc.experiments.foresight.no_link_errors`), tracks the same at every delay: held on one
+point, or moved along the operator's typical path in time. Each seed is scored on a remote
+fitted to the other seeds' held-out evaluation episodes, so it is a controller any row could
+have been, and a row that tracks worse has done less than nothing.
 
-Per delay, the table gives each row of the sweep with all its seeds finished: its interquartile
-mean (mm) and the share it takes away of the better no-link remote's error. No training; a few
-seconds.
+Prints the report's table (``pmdc report``'s ``teleop-no-link`` block: per cell, the share of
+that remote's error the row takes away), after checking that every finished run of the sweep
+was evaluated on the same operator, which the table takes for granted; last, the no-link
+remote's two figures. No training; seconds.
 
     python benchmarks/teleop_no_link.py --sweep results/teleop
 """
@@ -23,62 +23,55 @@ from pathlib import Path
 
 import numpy as np
 
-from pmdc.delays import PRESETS
 from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.foresight import no_link_errors
+from pmdc.experiments.report.collect import Cells, collect
 from pmdc.experiments.report.statistics import iqm
-from pmdc.experiments.rundir import EVALUATION, SUMMARY
+from pmdc.experiments.report.teleop import table_no_link
+from pmdc.experiments.rundir import EVALUATION
 
-SEEDS = range(5)
 
+def operator_paths(sweep: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The operator's hand and operating steps, ``(seeds, episodes, steps, ...)``, of the sweep.
 
-def finished_rows(sweep: Path, delay: str) -> dict[str, list[Evaluation]]:
-    """Every method at ``delay`` with all of :data:`SEEDS` finished: its seeds' evaluations."""
-    rows = {}
-    for method in sorted(path.name for path in sweep.iterdir() if (path / delay).is_dir()):
-        runs = [sweep / method / delay / f"seed-{seed}" for seed in SEEDS]
-        if all((run / SUMMARY).is_file() for run in runs):
-            rows[method] = [Evaluation.load(run / EVALUATION) for run in runs]
-    return rows
+    Raises:
+        SystemExit: if two finished runs of a seed saw different operators, or none finished.
+    """
+    _, _, runs = collect(sweep)
+    by_seed: dict[int, Evaluation] = {}
+    for run in runs:
+        path = run.directory / EVALUATION
+        if run.status != "finished" or not path.is_file() or not run.delay.startswith("teleop"):
+            continue
+        evaluation = Evaluation.load(path)
+        first = by_seed.setdefault(run.seed, evaluation)
+        if first.local_positions.shape != evaluation.local_positions.shape or not np.allclose(
+            first.local_positions, evaluation.local_positions
+        ):
+            raise SystemExit(
+                f"{run.directory}: its operator differs from seed {run.seed}'s other runs'"
+            )
+    if len(by_seed) < 2:
+        raise SystemExit(f"--sweep {str(sweep)!r} has finished teleop runs of fewer than 2 seeds")
+    evaluations = [by_seed[seed] for seed in sorted(by_seed)]
+    positions = np.stack([evaluation.local_positions for evaluation in evaluations])
+    return positions, np.stack([~evaluation.settling for evaluation in evaluations])  # type: ignore[operator]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sweep", type=Path, default=Path("results/teleop"))
     args = parser.parse_args()
-    present = {path.name for path in args.sweep.glob("*/teleop-*") if path.is_dir()}
-    delays = [name for name in PRESETS if name in present]
-    if not delays:
-        raise SystemExit(f"--sweep {str(args.sweep)!r} has no teleop runs")
-    reference: tuple[np.ndarray, np.ndarray] | None = None
-    tables = []
-    for delay in delays:
-        rows = finished_rows(args.sweep, delay)
-        scores = {}
-        for method, evaluations in rows.items():
-            positions = np.stack([evaluation.local_positions for evaluation in evaluations])
-            operating = np.stack([~evaluation.settling for evaluation in evaluations])
-            if reference is None:
-                reference = (positions, operating)
-            elif positions.shape != reference[0].shape or not np.allclose(positions, reference[0]):
-                raise SystemExit(f"{method}/{delay}: its operator differs from the other rows'")
-            scores[method] = 1000 * iqm(
-                [-evaluation.rewards[~evaluation.settling].mean() for evaluation in evaluations]
-            )
-        tables.append((delay, scores))
-    if reference is None:
-        raise SystemExit(f"--sweep {str(args.sweep)!r} has no row with all its seeds finished")
-    no_link = {name: 1000 * iqm(errors) for name, errors in no_link_errors(*reference).items()}
-    best = min(no_link, key=no_link.__getitem__)
-    for delay, scores in tables:
-        print(f"{delay}\n\n| row | IQM (mm) | share of the no-link remote's error taken away |")
-        print("|---|---|---|")
-        for method, score in sorted(scores.items(), key=lambda item: item[1]):
-            print(f"| {method} | {score:.1f} | {1 - score / no_link[best]:+.0%} |")
-        print()
+    positions, operating = operator_paths(args.sweep)
+    grid, seeds, runs = collect(args.sweep)
+    print("\n".join(table_no_link(grid, Cells(runs, seeds))))
+    errors = {
+        name: 1000 * iqm(values) for name, values in no_link_errors(positions, operating).items()
+    }
+    print()
     print(
-        f"no-link remote (IQM over {len(SEEDS)} seeds, mm): point {no_link['point']:.1f}, "
-        f"path {no_link['path']:.1f}; the better, {best}, is the table's reference"
+        f"no-link remote (IQM over {len(positions)} seeds, mm): held on a point "
+        f"{errors['point']:.1f}, along a path {errors['path']:.1f}"
     )
 
 
