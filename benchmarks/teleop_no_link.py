@@ -41,9 +41,11 @@ def operator_paths(sweep: Path) -> tuple[np.ndarray, np.ndarray]:
     by_seed: dict[int, Evaluation] = {}
     for run in runs:
         path = run.directory / EVALUATION
-        if run.status != "finished" or not path.is_file() or not run.delay.startswith("teleop"):
+        if run.status != "finished" or not path.is_file():
             continue
         evaluation = Evaluation.load(path)
+        if evaluation.settling is None:  # not the teleoperation layout
+            continue
         first = by_seed.setdefault(run.seed, evaluation)
         if first.local_positions.shape != evaluation.local_positions.shape or not np.allclose(
             first.local_positions, evaluation.local_positions
@@ -55,7 +57,7 @@ def operator_paths(sweep: Path) -> tuple[np.ndarray, np.ndarray]:
         raise SystemExit(f"--sweep {str(sweep)!r} has finished teleop runs of fewer than 2 seeds")
     evaluations = [by_seed[seed] for seed in sorted(by_seed)]
     positions = np.stack([evaluation.local_positions for evaluation in evaluations])
-    return positions, np.stack([~evaluation.settling for evaluation in evaluations])  # type: ignore[operator]
+    return positions, ~np.stack([evaluation.settling for evaluation in evaluations])
 
 
 def main() -> None:

@@ -232,14 +232,11 @@ def no_link_level(grid: Grid, cells: Cells, delay: str) -> float | None:
     best = best_classical(grid, cells, delay)
     paths = [run.directory / EVALUATION for run in cells.get(best, delay)] if best else []
     evaluations = [Evaluation.load(path) for path in paths if path.is_file()]
-    evaluations = [e for e in evaluations if e.settling is not None]
-    if len(evaluations) < 2 or len({e.local_positions.shape for e in evaluations}) > 1:
+    recorded = [(e.local_positions, ~e.settling) for e in evaluations if e.settling is not None]
+    if len(recorded) < 2 or len({positions.shape for positions, _ in recorded}) > 1:
         return None
-    errors = no_link_errors(
-        np.stack([e.local_positions for e in evaluations]),
-        np.stack([~e.settling for e in evaluations]),  # type: ignore[operator]
-    )
-    return min(iqm(values) for values in errors.values())
+    positions, operating = (np.stack(part) for part in zip(*recorded, strict=True))
+    return min(iqm(values) for values in no_link_errors(positions, operating).values())
 
 
 def table_no_link(grid: Grid, cells: Cells) -> list[str]:
