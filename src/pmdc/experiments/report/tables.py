@@ -215,6 +215,11 @@ def row_methods(grid: Grid) -> list[str]:
     ]
 
 
+def learned_rows(grid: Grid) -> list[str]:
+    """The tables' rows less the PD reference rows."""
+    return [method for method in row_methods(grid) if not is_pd_row(method)]
+
+
 def table_ii(
     grid: Grid, cells: Cells, statistic: str = "evaluation"
 ) -> tuple[list[str], list[str]]:
@@ -328,7 +333,7 @@ def table_failed_episodes(grid: Grid, cells: Cells) -> list[str]:
     """Per cell, each seed's count of failed training episodes, and the ensemble's peak variance."""
     labels = delay_labels(grid, grid.delays)
     rows = []
-    for method in (m for m in row_methods(grid) if not is_pd_row(m)):
+    for method in learned_rows(grid):
         row = [method_label(grid, method)]
         for delay in grid.delays:
             by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}

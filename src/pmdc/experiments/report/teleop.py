@@ -13,7 +13,7 @@ issue 18's goal cell by cell.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,10 +21,16 @@ import numpy as np
 from pmdc.experiments.evaluation import Evaluation
 from pmdc.experiments.extension import CURVE_WINDOWS, mean_curve, still_falls
 from pmdc.experiments.foresight import no_link_errors
-from pmdc.experiments.grids import Grid, is_pd_row
+from pmdc.experiments.grids import Grid
 from pmdc.experiments.report.collect import Cells, Run
 from pmdc.experiments.report.statistics import improvement_probability, iqm, iqm_interval
-from pmdc.experiments.report.tables import delay_labels, markdown_table, method_label, row_methods
+from pmdc.experiments.report.tables import (
+    delay_labels,
+    learned_rows,
+    markdown_table,
+    method_label,
+    row_methods,
+)
 from pmdc.experiments.rundir import EVALUATION
 
 #: Issue 18's goal: at least this much less tracking error than the best classical controller,
@@ -93,26 +99,48 @@ def against(learned: dict[int, float], classical: dict[int, float]) -> tuple[flo
     return change, probability, p_value
 
 
+#: A cell's text from its method and delay; None for a cell without figures.
+CellText = Callable[[str, str], str | None]
+
+
+def cell_rows(grid: Grid, methods: Sequence[str], text: CellText) -> tuple[list[list[str]], bool]:
+    """A row per method, a column per delay: ``text(method, delay)``, "–" where it gives None.
+
+    Also whether any cell had figures.
+    """
+    rows, found = [], False
+    for method in methods:
+        row = [method_label(grid, method)]
+        for delay in grid.delays:
+            cell = text(method, delay)
+            found = found or cell is not None
+            row.append("–" if cell is None else cell)
+        rows.append(row)
+    return rows, found
+
+
+def delay_table(grid: Grid, rows: list[list[str]]) -> list[str]:
+    """Markdown for ``rows`` under the header "method" and the grid's delays."""
+    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
+
+
 def table_tracking(grid: Grid, cells: Cells) -> list[str]:
     """Interquartile tracking error (mm) with its 95% bootstrap interval, per cell.
 
     The best classical controller at each delay is in bold; [] when no run has the metrics.
     """
     best = {delay: best_classical(grid, cells, delay) for delay in grid.delays}
-    rows, found = [], False
-    for method in row_methods(grid):
-        row = [method_label(grid, method)]
-        for delay in grid.delays:
-            errors = tracking_by_seed(cells.get(method, delay))
-            if not errors:
-                row.append("–")
-                continue
-            found = True
-            middle, low, high = (1000 * v for v in iqm_interval(list(errors.values())))
-            text = f"{middle:.1f} [{low:.1f}, {high:.1f}]{cells.count(method, delay)}"
-            row.append(f"**{text}**" if method == best[delay] else text)
-        rows.append(row)
-    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows) if found else []
+
+    def text(method: str, delay: str) -> str | None:
+        errors = tracking_by_seed(cells.get(method, delay))
+        if not errors:
+            return None
+        middle, low, high = (1000 * v for v in iqm_interval(list(errors.values())))
+        figure = f"{middle:.1f} [{low:.1f}, {high:.1f}]{cells.count(method, delay)}"
+        return f"**{figure}**" if method == best[delay] else figure
+
+    rows, found = cell_rows(grid, row_methods(grid), text)
+    return delay_table(grid, rows) if found else []
 
 
 def table_against_classical(grid: Grid, cells: Cells) -> list[str]:
@@ -120,20 +148,19 @@ def table_against_classical(grid: Grid, cells: Cells) -> list[str]:
     best = {delay: best_classical(grid, cells, delay) for delay in grid.delays}
     if not any(best.values()):
         return []
-    rows = [["best classical", *(method_label(grid, b) if b else "–" for b in best.values())]]
-    for method in (m for m in row_methods(grid) if not is_pd_row(m)):
-        row = [method_label(grid, method)]
-        for delay, classical in best.items():
-            learned = tracking_by_seed(cells.get(method, delay))
-            if not learned or classical is None:
-                row.append("–")
-                continue
-            change, probability, p_value = against(
-                learned, tracking_by_seed(cells.get(classical, delay))
-            )
-            row.append(f"{change:+.0%} (P = {probability:.2f}, p = {p_value:.2g})")
-        rows.append(row)
-    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
+
+    def text(method: str, delay: str) -> str | None:
+        learned, classical = tracking_by_seed(cells.get(method, delay)), best[delay]
+        if not learned or classical is None:
+            return None
+        change, probability, p_value = against(
+            learned, tracking_by_seed(cells.get(classical, delay))
+        )
+        return f"{change:+.0%} (P = {probability:.2f}, p = {p_value:.2g})"
+
+    first = ["best classical", *(method_label(grid, b) if b else "–" for b in best.values())]
+    rows, _ = cell_rows(grid, learned_rows(grid), text)
+    return delay_table(grid, [first, *rows])
 
 
 @dataclass(frozen=True)
@@ -248,23 +275,19 @@ def table_no_link(grid: Grid, cells: Cells) -> list[str]:
     levels = {delay: no_link_level(grid, cells, delay) for delay in grid.delays}
     if not any(level is not None for level in levels.values()):
         return []
-    rows = [
-        [
-            "remote ignoring the link (mm)",
-            *("–" if level is None else f"{1000 * level:.1f}" for level in levels.values()),
-        ]
+
+    def text(method: str, delay: str) -> str | None:
+        errors, level = tracking_by_seed(cells.get(method, delay)), levels[delay]
+        if not errors or level is None:
+            return None
+        return f"{1 - iqm(list(errors.values())) / level:.0%}{cells.count(method, delay)}"
+
+    first = [
+        "remote ignoring the link (mm)",
+        *("–" if level is None else f"{1000 * level:.1f}" for level in levels.values()),
     ]
-    for method in row_methods(grid):
-        row = [method_label(grid, method)]
-        for delay, level in levels.items():
-            errors = tracking_by_seed(cells.get(method, delay))
-            if not errors or level is None:
-                row.append("–")
-                continue
-            share = 1 - iqm(list(errors.values())) / level
-            row.append(f"{share:.0%}{cells.count(method, delay)}")
-        rows.append(row)
-    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
+    rows, _ = cell_rows(grid, row_methods(grid), text)
+    return delay_table(grid, [first, *rows])
 
 
 def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
@@ -272,20 +295,17 @@ def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
 
     Empty when no run recorded its setpoints (evaluations written before they were recorded).
     """
-    rows, recorded = [], False
-    for method in row_methods(grid):
-        row = [method_label(grid, method)]
-        for delay in grid.delays:
-            found = [e for run in cells.get(method, delay) if (e := setpoint_errors(run))]
-            if not found:
-                row.append("–")
-                continue
-            recorded = True
-            ahead, following = 1000 * np.mean(found, axis=0)
-            seeds = f" ({len(found)}/{cells.seeds} seeds)" if len(found) < cells.seeds else ""
-            row.append(f"{ahead:.1f} / {following:.1f}{seeds}")
-        rows.append(row)
-    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows) if recorded else []
+
+    def text(method: str, delay: str) -> str | None:
+        found = [e for run in cells.get(method, delay) if (e := setpoint_errors(run))]
+        if not found:
+            return None
+        ahead, following = 1000 * np.mean(found, axis=0)
+        seeds = f" ({len(found)}/{cells.seeds} seeds)" if len(found) < cells.seeds else ""
+        return f"{ahead:.1f} / {following:.1f}{seeds}"
+
+    rows, recorded = cell_rows(grid, row_methods(grid), text)
+    return delay_table(grid, rows) if recorded else []
 
 
 def all_steps_level(grid: Grid, cells: Cells, delay: str) -> float | None:
@@ -311,7 +331,7 @@ def table_training(grid: Grid, cells: Cells) -> list[str]:
     rows = []
     for delay in grid.delays:
         level = all_steps_level(grid, cells, delay)
-        for method in (m for m in row_methods(grid) if not is_pd_row(m)):
+        for method in learned_rows(grid):
             runs = [run for run in cells.get(method, delay) if run.metrics]
             if not runs or "eval_tracking_error" not in runs[0].summary:
                 continue
