@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -112,6 +112,33 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return lines
+
+
+#: A cell's text from its method and delay; None for a cell without figures.
+CellText = Callable[[str, str], str | None]
+
+
+def cell_rows(
+    grid: Grid, methods: Sequence[str], columns: Sequence[str], text: CellText
+) -> tuple[list[list[str]], bool]:
+    """A row per method, a cell per delay of ``columns``: ``text(method, delay)``, "–" for None.
+
+    Also whether any cell had figures.
+    """
+    rows, found = [], False
+    for method in methods:
+        row = [method_label(grid, method)]
+        for delay in columns:
+            cell = text(method, delay)
+            found = found or cell is not None
+            row.append("–" if cell is None else cell)
+        rows.append(row)
+    return rows, found
+
+
+def delay_table(grid: Grid, columns: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    """Markdown for ``rows`` under the header "method" and the delays ``columns``."""
+    return markdown_table(["method", *delay_labels(grid, columns)], rows)
 
 
 def median_wall_time(runs: Sequence[Run]) -> float:
@@ -257,26 +284,22 @@ def table_teleoperation(grid: Grid, cells: Cells) -> list[str]:
     operator's current position and against the setpoint the remote held, over the operator's
     episode, and the share of episodes whose remote did its own task.
     """
-    columns = list(grid.columns)
-    rows, found = [], False
-    for method in row_methods(grid):
-        row = [method_label(grid, method)]
-        for delay in columns:
-            runs = [run for run in cells.get(method, delay) if "eval_tracking_error" in run.summary]
-            if not runs:
-                row.append("–")
-                continue
-            found = True
-            tracking, setpoint, success = (
-                float(np.mean([run.summary[key] for run in runs]))
-                for key in ("eval_tracking_error", "eval_setpoint_error", "eval_remote_success")
-            )
-            row.append(
-                f"{1000 * tracking:.1f} / {1000 * setpoint:.1f}, {success:.0%}"
-                f"{cells.count(method, delay)}"
-            )
-        rows.append(row)
-    return markdown_table(["method", *delay_labels(grid, columns)], rows) if found else []
+
+    def text(method: str, delay: str) -> str | None:
+        runs = [run for run in cells.get(method, delay) if "eval_tracking_error" in run.summary]
+        if not runs:
+            return None
+        tracking, setpoint, success = (
+            float(np.mean([run.summary[key] for run in runs]))
+            for key in ("eval_tracking_error", "eval_setpoint_error", "eval_remote_success")
+        )
+        return (
+            f"{1000 * tracking:.1f} / {1000 * setpoint:.1f}, {success:.0%}"
+            f"{cells.count(method, delay)}"
+        )
+
+    rows, found = cell_rows(grid, row_methods(grid), grid.columns, text)
+    return delay_table(grid, grid.columns, rows) if found else []
 
 
 def table_ii_final_episode(grid: Grid, cells: Cells) -> list[str]:
@@ -316,32 +339,28 @@ def _per_seed(cells: Cells, values: dict[int, str]) -> str:
 
 def table_seeds(grid: Grid, cells: Cells) -> list[str]:
     """Per cell, each seed's mean evaluation reward: the values the IQM and comparisons use."""
-    columns = list(grid.columns)
-    rows = []
-    for method in row_methods(grid):
-        row = [method_label(grid, method)]
-        for delay in columns:
-            rewards = rewards_by_seed(cells.get(method, delay))
-            formatted = {seed: f"{reward:.4f}" for seed, reward in rewards.items()}
-            expected = (method, delay) in cells.finished
-            row.append(_per_seed(cells, formatted) if expected else "–")
-        rows.append(row)
-    return markdown_table(["method", *delay_labels(grid, columns)], rows)
+
+    def text(method: str, delay: str) -> str | None:
+        if (method, delay) not in cells.finished:
+            return None
+        rewards = rewards_by_seed(cells.get(method, delay))
+        return _per_seed(cells, {seed: f"{reward:.4f}" for seed, reward in rewards.items()})
+
+    rows, _ = cell_rows(grid, row_methods(grid), grid.columns, text)
+    return delay_table(grid, grid.columns, rows)
 
 
 def table_failed_episodes(grid: Grid, cells: Cells) -> list[str]:
     """Per cell, each seed's count of failed training episodes, and the ensemble's peak variance."""
-    labels = delay_labels(grid, grid.delays)
-    rows = []
-    for method in learned_rows(grid):
-        row = [method_label(grid, method)]
-        for delay in grid.delays:
-            by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}
-            cell = _per_seed(cells, {seed: str(failed) for seed, (failed, _) in by_seed.items()})
-            peak = max((variance for _, variance in by_seed.values()), default=0.0)
-            row.append(cell + (f" (peak variance {peak:.2g})" if peak > 0 else ""))
-        rows.append(row)
-    return markdown_table(["method", *labels], rows)
+
+    def text(method: str, delay: str) -> str:
+        by_seed = {run.seed: _failed_episodes(run) for run in cells.get(method, delay)}
+        cell = _per_seed(cells, {seed: str(failed) for seed, (failed, _) in by_seed.items()})
+        peak = max((variance for _, variance in by_seed.values()), default=0.0)
+        return cell + (f" (peak variance {peak:.2g})" if peak > 0 else "")
+
+    rows, _ = cell_rows(grid, learned_rows(grid), grid.delays, text)
+    return delay_table(grid, grid.delays, rows)
 
 
 def _evaluation_gains(run: Run) -> np.ndarray | None:

@@ -13,7 +13,7 @@ issue 18's goal cell by cell.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +25,9 @@ from pmdc.experiments.grids import Grid
 from pmdc.experiments.report.collect import Cells, Run
 from pmdc.experiments.report.statistics import improvement_probability, iqm, iqm_interval
 from pmdc.experiments.report.tables import (
+    cell_rows,
     delay_labels,
+    delay_table,
     learned_rows,
     markdown_table,
     method_label,
@@ -99,31 +101,6 @@ def against(learned: dict[int, float], classical: dict[int, float]) -> tuple[flo
     return change, probability, p_value
 
 
-#: A cell's text from its method and delay; None for a cell without figures.
-CellText = Callable[[str, str], str | None]
-
-
-def cell_rows(grid: Grid, methods: Sequence[str], text: CellText) -> tuple[list[list[str]], bool]:
-    """A row per method, a column per delay: ``text(method, delay)``, "–" where it gives None.
-
-    Also whether any cell had figures.
-    """
-    rows, found = [], False
-    for method in methods:
-        row = [method_label(grid, method)]
-        for delay in grid.delays:
-            cell = text(method, delay)
-            found = found or cell is not None
-            row.append("–" if cell is None else cell)
-        rows.append(row)
-    return rows, found
-
-
-def delay_table(grid: Grid, rows: list[list[str]]) -> list[str]:
-    """Markdown for ``rows`` under the header "method" and the grid's delays."""
-    return markdown_table(["method", *delay_labels(grid, grid.delays)], rows)
-
-
 def table_tracking(grid: Grid, cells: Cells) -> list[str]:
     """Interquartile tracking error (mm) with its 95% bootstrap interval, per cell.
 
@@ -139,8 +116,8 @@ def table_tracking(grid: Grid, cells: Cells) -> list[str]:
         figure = f"{middle:.1f} [{low:.1f}, {high:.1f}]{cells.count(method, delay)}"
         return f"**{figure}**" if method == best[delay] else figure
 
-    rows, found = cell_rows(grid, row_methods(grid), text)
-    return delay_table(grid, rows) if found else []
+    rows, found = cell_rows(grid, row_methods(grid), grid.delays, text)
+    return delay_table(grid, grid.delays, rows) if found else []
 
 
 def table_against_classical(grid: Grid, cells: Cells) -> list[str]:
@@ -159,8 +136,8 @@ def table_against_classical(grid: Grid, cells: Cells) -> list[str]:
         return f"{change:+.0%} (P = {probability:.2f}, p = {p_value:.2g})"
 
     first = ["best classical", *(method_label(grid, b) if b else "–" for b in best.values())]
-    rows, _ = cell_rows(grid, learned_rows(grid), text)
-    return delay_table(grid, [first, *rows])
+    rows, _ = cell_rows(grid, learned_rows(grid), grid.delays, text)
+    return delay_table(grid, grid.delays, [first, *rows])
 
 
 @dataclass(frozen=True)
@@ -286,8 +263,8 @@ def table_no_link(grid: Grid, cells: Cells) -> list[str]:
         "remote ignoring the link (mm)",
         *("–" if level is None else f"{1000 * level:.1f}" for level in levels.values()),
     ]
-    rows, _ = cell_rows(grid, row_methods(grid), text)
-    return delay_table(grid, [first, *rows])
+    rows, _ = cell_rows(grid, row_methods(grid), grid.delays, text)
+    return delay_table(grid, grid.delays, [first, *rows])
 
 
 def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
@@ -304,8 +281,8 @@ def table_setpoint(grid: Grid, cells: Cells) -> list[str]:
         seeds = f" ({len(found)}/{cells.seeds} seeds)" if len(found) < cells.seeds else ""
         return f"{ahead:.1f} / {following:.1f}{seeds}"
 
-    rows, recorded = cell_rows(grid, row_methods(grid), text)
-    return delay_table(grid, rows) if recorded else []
+    rows, recorded = cell_rows(grid, row_methods(grid), grid.delays, text)
+    return delay_table(grid, grid.delays, rows) if recorded else []
 
 
 def all_steps_level(grid: Grid, cells: Cells, delay: str) -> float | None:
